@@ -1,0 +1,232 @@
+"""The :class:`Model`: everything that stays fixed during a run.
+
+A model is a mesh, its element blocks (one per cell type, each with a formulation and a
+material), the lumped mass, the fixed nodes, the rigid regions, the Rayleigh damping constants and
+a list of force components. Only the components a scene names are built (``model.components``), so
+a scene without contact runs no contact code.
+
+Force components follow one protocol (duck-typed):
+
+``add_forces(model, state, control, f) -> None``
+    accumulate the component's nodal forces [N] into ``f`` (n_nodes, 3).
+``potential_energy(model, state) -> float``
+    [J], the component's stored energy (0 for non-conservative loads).
+``max_frequency(model, control) -> float``
+    [rad/s], an upper bound of the highest natural frequency the component's stiffness adds on the
+    nodes it touches (0 when it adds none); enters the stable-step estimate.
+``after_step(model, state) -> None`` (optional)
+    bookkeeping once a step is accepted (contact multiplier updates, ...).
+``add_tangent(model, state, control, rows, cols, vals) -> None`` (optional)
+    append the component's stiffness -df/dx as COO triplets (for implicit integrators).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mesh import Mesh
+from .state import Control, RigidState, State
+
+
+class SimulationError(RuntimeError):
+    """A run had to stop: unstable or inverted step, bad input. Names step, time and element."""
+
+    def __init__(self, message: str, status: str = "error", step: int | None = None, time: float | None = None,
+                 element: int | None = None):
+        super().__init__(message)
+        self.status = status
+        self.step = step
+        self.time = time
+        self.element = element
+
+
+@dataclass
+class RayleighDamping:
+    """C = alpha M + beta K0.
+
+    alpha : float [1/s]; beta : float [s]; treatment : "implicit" (beta term solved with averaged
+    velocities, stable at the undamped step) or "explicit".
+    """
+
+    alpha: float = 0.0
+    beta: float = 0.0
+    treatment: str = "implicit"
+
+
+@dataclass
+class RigidBody:
+    """A set of nodes that moves as one rigid body (the hyoid and the tongue's insertion nodes).
+
+    nodes : (k,) int64; mass : float [kg]; com0 : (3,) [m]; inertia0 : (3, 3) [kg m^2] about com0
+    (reference configuration); offsets0 : (k, 3) [m] node positions relative to com0.
+    """
+
+    name: str
+    nodes: np.ndarray
+    mass: float
+    com0: np.ndarray
+    inertia0: np.ndarray
+    offsets0: np.ndarray
+
+    @classmethod
+    def from_nodes(cls, name: str, nodes: np.ndarray, X: np.ndarray, nodal_mass: np.ndarray) -> "RigidBody":
+        nodes = np.unique(np.asarray(nodes, np.int64))
+        m = nodal_mass[nodes]
+        M = float(m.sum())
+        if M <= 0:
+            raise ValueError(f"rigid region {name!r} has no mass (its nodes belong to no element)")
+        com = (m[:, None] * X[nodes]).sum(0) / M
+        r = X[nodes] - com
+        inertia = np.einsum("k,kij->ij", m, (r ** 2).sum(1)[:, None, None] * np.eye(3) - r[:, :, None] * r[:, None, :])
+        # a body of collinear nodes has a singular inertia: regularise with a tiny isotropic part
+        tr = np.trace(inertia)
+        inertia = inertia + 1e-9 * max(tr, M * 1e-6) * np.eye(3)
+        return cls(name, nodes, M, com, inertia, r)
+
+    def initial_state(self) -> RigidState:
+        return RigidState(self.com0.copy(), np.eye(3), np.zeros(3), np.zeros(3))
+
+
+@dataclass
+class Model:
+    """Everything fixed during a run.
+
+    Attributes
+    ----------
+    mesh : Mesh, reference configuration X = mesh.nodes (n_nodes, 3) [m]
+    blocks : list of ElementBlock, the solid cells (hex8 block first, then tet4), each with its
+        ``offset`` into the model-wide cell numbering
+    mass : (n_nodes,) float64 [kg], lumped nodal mass (row sum), mass scaling included
+    fixed : (n_nodes,) bool, nodes held at their reference position
+    components : list of force components (gravity, springs, fibers, contact, ...)
+    rigid_bodies : list of RigidBody
+    damping : RayleighDamping
+    gravity : (3,) float64 [m/s^2]
+    muscles : list, the muscle bundles of the anatomy (empty for passive scenes)
+    controller : object or None, writes Control before each step (``update(model, state, control)``)
+        and records the accepted state (``after_step(model, state)``)
+    added_mass : float [kg], mass added by selective mass scaling
+    """
+
+    mesh: Mesh
+    blocks: list
+    mass: np.ndarray
+    fixed: np.ndarray
+    components: list = field(default_factory=list)
+    rigid_bodies: list = field(default_factory=list)
+    damping: RayleighDamping = field(default_factory=RayleighDamping)
+    gravity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    muscles: list = field(default_factory=list)
+    controller: object = None
+    added_mass: float = 0.0
+    n_fibers: int = 0
+    info: dict = field(default_factory=dict)
+
+    # --------------------------------------------------------------- sizes
+    @property
+    def n_nodes(self) -> int:
+        return self.mesh.n_nodes
+
+    @property
+    def n_cells(self) -> int:
+        return int(sum(b.n_elements for b in self.blocks))
+
+    @property
+    def X(self) -> np.ndarray:
+        return self.mesh.nodes
+
+    def total_mass(self) -> float:
+        return float(self.mass.sum())
+
+    def rigid_mask(self) -> np.ndarray:
+        mask = np.zeros(self.n_nodes, bool)
+        for rb in self.rigid_bodies:
+            mask[rb.nodes] = True
+        return mask
+
+    def free_mask(self) -> np.ndarray:
+        """Nodes integrated as deformable nodes: neither fixed nor part of a rigid region."""
+        return ~(self.fixed | self.rigid_mask())
+
+    # ------------------------------------------------------------- states
+    def initial_state(self) -> State:
+        return State.at_rest(self.X, [rb.initial_state() for rb in self.rigid_bodies])
+
+    def passive_control(self) -> Control:
+        return Control.passive(self.n_cells, self.n_fibers, len(self.muscles))
+
+    # ------------------------------------------------------------- forces
+    def elastic_forces(self, x: np.ndarray, control: Control, f: np.ndarray) -> float:
+        """Add the elastic nodal forces -dW/dx [N] of every block into ``f``; return W [J]."""
+        W = 0.0
+        for b in self.blocks:
+            W += b.add_internal_forces(x, control.element_scale[b.offset:b.offset + b.n_elements], f)
+        return W
+
+    def forces(self, state: State, control: Control, f: np.ndarray) -> float:
+        """Total nodal force (elastic + every component, damping excluded) into ``f`` (zeroed here).
+
+        Returns the strain energy [J].
+        """
+        f[:] = 0.0
+        W = self.elastic_forces(state.x, control, f)
+        for c in self.components:
+            c.add_forces(self, state, control, f)
+        return W
+
+    def potential_energy(self, state: State) -> dict:
+        return {c.name: float(c.potential_energy(self, state)) for c in self.components}
+
+    # ------------------------------------------------------------ stability
+    def max_frequency(self, control: Control) -> tuple[float, str, int]:
+        """Upper bound of the highest natural frequency [rad/s], with what sets it.
+
+        Returns (omega_max, source, index): source is "element" (index = model-wide cell index) or a
+        component name (index -1). Element bounds are 2 c_d / L per cell with the activation-scaled
+        stiffness (c_d dilatational wave speed, L characteristic length); rigid and fixed-only cells
+        are skipped as they do not deform.
+        """
+        best, src, idx = 0.0, "none", -1
+        skip = self.fixed | self.rigid_mask()
+        for b in self.blocks:
+            om = b.wave_frequency(control.element_scale[b.offset:b.offset + b.n_elements], self.mass_density_scale(b))
+            active = ~np.all(skip[b.conn], axis=1)
+            if not np.any(active):
+                continue
+            om = np.where(active, om, 0.0)
+            i = int(np.argmax(om))
+            if om[i] > best:
+                best, src, idx = float(om[i]), "element", b.offset + i
+        for c in self.components:
+            om = float(c.max_frequency(self, control))
+            # springs and penalties act in parallel with the elements: add their bound to the
+            # element bound on the nodes they touch (a conservative sum of the two)
+            if om > 0:
+                tot = float(np.sqrt(best ** 2 + om ** 2))
+                if om > best:
+                    src = c.name
+                best = tot
+        return best, src, idx
+
+    def mass_density_scale(self, block) -> np.ndarray:
+        """(ne,) factor by which the block's density is raised by mass scaling (1 when none)."""
+        s = getattr(block, "density_scale", None)
+        return np.ones(block.n_elements) if s is None else s
+
+    def stable_dt(self, control: Control | None = None) -> tuple[float, str, int]:
+        """Undamped central-difference limit 2 / omega_max [s], with its source (see max_frequency)."""
+        control = control or self.passive_control()
+        om, src, idx = self.max_frequency(control)
+        return (2.0 / om if om > 0 else np.inf), src, idx
+
+    def min_jacobian(self, x: np.ndarray) -> tuple[float, int]:
+        """Smallest J = det F over every block's quadrature points and its model-wide cell index."""
+        best, idx = np.inf, -1
+        for b in self.blocks:
+            J = b.jacobians(x)  # (ne,) minimum J per element
+            if len(J):
+                i = int(np.argmin(J))
+                if J[i] < best:
+                    best, idx = float(J[i]), b.offset + i
+        return best, idx
