@@ -89,6 +89,27 @@ class RigidBody:
 
 
 @dataclass
+class PrescribedMotion:
+    """Nodes driven to ``displacement`` (3,) [m] along a linear ramp of ``ramp_time`` [s], then held.
+
+    The nodes are part of the model's fixed set; their position is X + u(t).
+    """
+
+    nodes: np.ndarray
+    displacement: np.ndarray
+    ramp_time: float = 0.0
+
+    def u(self, t: float) -> np.ndarray:
+        s = 1.0 if self.ramp_time <= 0 else min(max(t / self.ramp_time, 0.0), 1.0)
+        return s * self.displacement
+
+    def velocity(self, t: float) -> np.ndarray:
+        if self.ramp_time <= 0 or t >= self.ramp_time or t < 0:
+            return np.zeros(3)
+        return self.displacement / self.ramp_time
+
+
+@dataclass
 class Model:
     """Everything fixed during a run.
 
@@ -107,6 +128,8 @@ class Model:
     controller : object or None, writes Control before each step (``update(model, state, control)``)
         and records the accepted state (``after_step(model, state)``)
     added_mass : float [kg], mass added by selective mass scaling
+    n_fibers : int, number of macro-fibers (length of Control.fiber_tension)
+    prescribed : list of PrescribedMotion (their nodes are also in ``fixed``)
     """
 
     mesh: Mesh
@@ -121,6 +144,7 @@ class Model:
     controller: object = None
     added_mass: float = 0.0
     n_fibers: int = 0
+    prescribed: list = field(default_factory=list)
     info: dict = field(default_factory=dict)
 
     # --------------------------------------------------------------- sizes
@@ -164,15 +188,24 @@ class Model:
             W += b.add_internal_forces(x, control.element_scale[b.offset:b.offset + b.n_elements], f)
         return W
 
-    def forces(self, state: State, control: Control, f: np.ndarray) -> float:
+    def forces(self, state: State, control: Control, f: np.ndarray, f_nc: np.ndarray | None = None) -> float:
         """Total nodal force (elastic + every component, damping excluded) into ``f`` (zeroed here).
 
-        Returns the strain energy [J].
+        When ``f_nc`` (n_nodes, 3) is given, it receives (zeroed first) the part of the force from
+        non-conservative components (those without ``conservative = True``: fibers, contact), whose
+        work the integrators account for. Returns the strain energy [J].
         """
         f[:] = 0.0
         W = self.elastic_forces(state.x, control, f)
+        if f_nc is not None:
+            f_nc[:] = 0.0
         for c in self.components:
-            c.add_forces(self, state, control, f)
+            if f_nc is not None and not getattr(c, "conservative", False):
+                c.add_forces(self, state, control, f_nc)
+            else:
+                c.add_forces(self, state, control, f)
+        if f_nc is not None:
+            f += f_nc
         return W
 
     def potential_energy(self, state: State) -> dict:

@@ -1,0 +1,5 @@
+"""External loads: gravity for any head orientation, linear springs to fixed points or between nodes."""
+from .gravity import Gravity, gravity_direction
+from .springs import Springs
+
+__all__ = ["Gravity", "Springs", "gravity_direction"]

@@ -1,0 +1,58 @@
+"""Gravity as a body force on the lumped nodal masses, for any head orientation.
+
+Frame (ICP): +x posterior, +y lateral, +z superior. ``head``:
+
+* ``"upright"``: g along -z (sitting or standing);
+* ``"supine"``: lying on the back, face up: g along +x (toward the back of the head);
+* ``"prone"``: lying face down: g along -x;
+* ``"head_down"``: inverted: g along +z;
+* a pitch angle theta [degrees] rotating the head backward from upright:
+  g = |g| (sin theta, 0, -cos theta), so 0 is upright, 90 supine, -90 prone, 180 head down.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+_NAMED = {"upright": 0.0, "supine": 90.0, "prone": -90.0, "head_down": 180.0}
+
+
+def gravity_direction(head) -> np.ndarray:
+    """Unit vector of gravity (3,) for a named head orientation or a pitch angle in degrees."""
+    if isinstance(head, str):
+        if head not in _NAMED:
+            raise ValueError(f"unknown head orientation {head!r}; expected one of {sorted(_NAMED)} or an angle in degrees")
+        theta = _NAMED[head]
+    else:
+        theta = float(head)
+    th = np.deg2rad(theta)
+    d = np.array([np.sin(th), 0.0, -np.cos(th)])
+    d[np.abs(d) < 1e-15] = 0.0
+    return d
+
+
+class Gravity:
+    """Body force f_i = m_i g on every node [N].
+
+    Parameters
+    ----------
+    acceleration : (3,) float64 [m/s^2], the gravity vector
+    """
+
+    name = "gravity"
+    conservative = True
+
+    def __init__(self, acceleration):
+        self.g = np.asarray(acceleration, dtype=np.float64).reshape(3)
+
+    def add_forces(self, model, state, control, f):
+        f += model.mass[:, None] * self.g[None, :]
+
+    def potential_energy(self, model, state) -> float:
+        # V = -sum m g . (x - X), zero in the reference configuration
+        return float(-(model.mass[:, None] * (state.x - model.X)).sum(0) @ self.g)
+
+    def max_frequency(self, model, control) -> float:
+        return 0.0
+
+    def summary(self) -> dict:
+        return {"acceleration_m_s2": self.g.tolist()}

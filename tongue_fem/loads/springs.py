@@ -1,0 +1,125 @@
+"""Linear axial springs between a node and a fixed point or between two nodes.
+
+The hyoid's springs (anterior and posterior digastric, sternohyoid, omohyoid, thyrohyoid; 25 N/m
+each in the paper) tie it to fixed points and to the jaw.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _spring_forces(x, node, other, anchor, k, l0, f):
+    """f += spring forces; returns the stored energy sum 1/2 k (l - l0)^2 [J].
+
+    x (n,3) [m]; node, other (m,) int64 (other = -1: the far end is anchor[s] (3,)); k (m,) [N/m];
+    l0 (m,) [m]; f (n,3) [N].
+    """
+    E = 0.0
+    for s in range(node.shape[0]):
+        a = node[s]
+        d0 = 0.0
+        d = np.empty(3)
+        for c in range(3):
+            pb = x[other[s], c] if other[s] >= 0 else anchor[s, c]
+            d[c] = pb - x[a, c]
+            d0 += d[c] * d[c]
+        l = np.sqrt(d0)
+        if l < 1e-300:
+            continue
+        T = k[s] * (l - l0[s])  # tension > 0 pulls a toward b
+        E += 0.5 * k[s] * (l - l0[s]) ** 2
+        for c in range(3):
+            fc = T * d[c] / l
+            f[a, c] += fc
+            if other[s] >= 0:
+                f[other[s], c] -= fc
+    return E
+
+
+class Springs:
+    """Axial springs.
+
+    Parameters
+    ----------
+    node : (m,) int64, first end (a mesh node)
+    other_node : (m,) int64, second end node, or -1 where the second end is ``anchor``
+    anchor : (m, 3) float64 [m], fixed far ends (ignored where other_node >= 0)
+    stiffness : (m,) float64 [N/m]
+    rest_length : (m,) float64 [m]
+    names : list of str
+    """
+
+    name = "springs"
+    conservative = True
+
+    def __init__(self, node, other_node, anchor, stiffness, rest_length, names=None):
+        self.node = np.ascontiguousarray(node, np.int64)
+        m = len(self.node)
+        self.other = np.ascontiguousarray(other_node if other_node is not None else -np.ones(m), np.int64)
+        self.anchor = np.ascontiguousarray(anchor if anchor is not None else np.zeros((m, 3)), np.float64).reshape(m, 3)
+        self.k = np.ascontiguousarray(np.broadcast_to(np.asarray(stiffness, float), (m,)), np.float64)
+        self.l0 = np.ascontiguousarray(rest_length, np.float64).reshape(m)
+        if np.any(self.k < 0):
+            raise ValueError("spring stiffness must be >= 0 N/m")
+        self.names = list(names) if names is not None else [f"spring_{i}" for i in range(m)]
+        self._scratch = None
+        self._energy = 0.0
+
+    def lengths(self, x) -> np.ndarray:
+        far = np.where(self.other[:, None] >= 0, x[np.maximum(self.other, 0)], self.anchor)
+        return np.linalg.norm(far - x[self.node], axis=1)
+
+    def add_forces(self, model, state, control, f):
+        self._energy = _spring_forces(state.x, self.node, self.other, self.anchor, self.k, self.l0, f)
+
+    def potential_energy(self, model, state) -> float:
+        return float((0.5 * self.k * (self.lengths(state.x) - self.l0) ** 2).sum())
+
+    def max_frequency(self, model, control) -> float:
+        """Bound from k / m_eff on each end; a rigid-region end uses the region's mass and inertia."""
+        if len(self.node) == 0:
+            return 0.0
+        meff = model.mass.copy()
+        lever = {}
+        for rb in model.rigid_bodies:
+            meff[rb.nodes] = rb.mass
+            Imin = float(np.linalg.eigvalsh(rb.inertia0)[0])
+            for i, n in enumerate(rb.nodes):
+                lever[int(n)] = (float(np.sum(rb.offsets0[i] ** 2)), Imin)
+        ksum = np.zeros(model.n_nodes)
+        np.add.at(ksum, self.node, self.k)
+        o = self.other >= 0
+        np.add.at(ksum, self.other[o], self.k[o])
+        with np.errstate(divide="ignore"):
+            w2 = np.where(meff > 0, ksum / np.maximum(meff, 1e-300), 0.0)
+        for n, (r2, I) in lever.items():
+            w2[n] = max(w2[n], ksum[n] * r2 / max(I, 1e-300))
+        w2[model.fixed] = 0.0
+        return float(np.sqrt(w2.max()))
+
+    def add_tangent(self, model, state, control, rows, cols, vals):
+        x = state.x
+        for s in range(len(self.node)):
+            a, b = int(self.node[s]), int(self.other[s])
+            pb = x[b] if b >= 0 else self.anchor[s]
+            d = pb - x[a]
+            l = float(np.linalg.norm(d))
+            if l < 1e-300:
+                continue
+            n = d / l
+            k = self.k[s]
+            # K = k n n^T + k (1 - l0/l) (I - n n^T)
+            Kb = k * np.outer(n, n) + k * (1.0 - self.l0[s] / l) * (np.eye(3) - np.outer(n, n))
+            ends = [(a, 1.0)] + ([(b, -1.0)] if b >= 0 else [])
+            for i, si in ends:
+                for j, sj in ends:
+                    r = np.repeat(3 * i + np.arange(3), 3)
+                    c = np.tile(3 * j + np.arange(3), 3)
+                    rows.append(r)
+                    cols.append(c)
+                    vals.append((si * sj * Kb).ravel())
+
+    def summary(self) -> dict:
+        return {"n_springs": int(len(self.node)), "stiffness_N_m": self.k.tolist()}

@@ -1,0 +1,245 @@
+"""The time loop: one step in a fixed order, health checks, callbacks and output.
+
+Order of one step (DESIGN.md section 2):
+
+1. the controller reads delayed fiber lengths and writes the Control (fiber tensions, element
+   stiffness factors);
+2. the integrator computes the forces (elastic, fibers, gravity, springs, contact, damping) and
+   advances positions and velocities (rigid regions as one body, fixed nodes held);
+3. components and controller record the accepted state (contact multipliers, delay buffer);
+4. health checks (non-finite values, J <= 0, energy growth), re-estimate of the stable step,
+   callbacks and output.
+"""
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import SimulationError
+
+
+@dataclass
+class Result:
+    """What a run returns.
+
+    status : "ok" | "unstable" | "inverted" | "error" | "interrupted"
+    message : str
+    summary : dict (the content of summary.json)
+    history : dict of arrays (time (F,), positions (F, n, 3) [m], energy_* (F,), muscle_force ...)
+    state : final State; model : Model; directory : output folder or None
+    """
+
+    status: str
+    message: str
+    summary: dict
+    history: dict
+    state: object
+    model: object
+    directory: object = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass
+class Simulation:
+    """A run of ``model`` with ``integrator`` from ``state`` for ``duration`` [s].
+
+    Parameters
+    ----------
+    dt : float [s] or None for the stable step (safety x limit), re-estimated as activation changes
+    safety : float, fraction of the stable step used when dt is automatic
+    allow_unstable : bool, accept a user dt above the stability limit
+    output_every : float [s] between recorded frames
+    writer : OutputWriter or None (frames are also kept in memory in ``history``)
+    callbacks : list of callables ``cb(sim, state) -> None | False``; False stops the run (status
+        "ok", message "stopped by callback"); an exception stops it with status "error"
+    check_every : int, steps between J <= 0 and energy checks (non-finite values are checked each step)
+    reestimate_every : int, steps between re-estimates of the stable step
+    """
+
+    model: object
+    integrator: object
+    duration: float
+    dt: float | None = None
+    safety: float = 0.9
+    allow_unstable: bool = False
+    output_every: float = 0.01
+    writer: object = None
+    callbacks: list = field(default_factory=list)
+    check_every: int = 1
+    reestimate_every: int = 50
+    state: object = None
+    control: object = None
+    keep_positions: bool = True
+
+    def __post_init__(self):
+        m = self.model
+        if self.state is None:
+            self.state = m.initial_state()
+        if self.control is None:
+            self.control = m.passive_control()
+        if m.controller is not None:
+            m.controller.update(m, self.state, self.control)
+        self.dt_limit, self.dt_source, self.dt_index = self.integrator.stable_dt(self.control)
+        self.auto_dt = self.dt is None
+        if self.auto_dt:
+            if not np.isfinite(self.dt_limit):
+                raise SimulationError("the model has no stiffness to set a stable step: give [time] dt")
+            self.dt = self.safety * self.dt_limit
+        elif self.dt <= 0:
+            raise SimulationError(f"dt must be > 0 s, got {self.dt}")
+        elif self.dt > self.dt_limit and not self.allow_unstable:
+            raise SimulationError(
+                f"dt = {self.dt:.4g} s is above the stability limit {self.dt_limit:.4g} s "
+                f"(set by {self._source_text()}); use dt <= {self.dt_limit:.4g} s, dt = \"auto\", or allow_unstable = true",
+                status="error")
+        self.history = {"time": []}
+        self.steps_taken = 0
+        self.wall_time = 0.0
+        self.max_displacement = 0.0
+        self.energy_scale = 0.0
+        self.dt_min = self.dt
+        self._next_frame = 0.0
+
+    def _source_text(self) -> str:
+        if self.dt_source == "element":
+            return f"element {self.dt_index}"
+        return f"component {self.dt_source!r}"
+
+    # -------------------------------------------------------------- energies
+    def energies(self) -> dict:
+        """Energies [J] at the last completed step's start time (see the integrator's energy_n)."""
+        e = dict(getattr(self.integrator, "energy_n", {}) or {})
+        if not e:
+            st = self.state
+            e = {"time": st.t, "kinetic": self.integrator.kinetic_energy(st), "strain": 0.0,
+                 "dissipated": st.dissipated, "work_external": st.work_external}
+        return e
+
+    def _record(self, state, energies: dict) -> None:
+        m = self.model
+        series = {}
+        for k, val in energies.items():
+            if k != "time":
+                series[f"energy_{k}"] = float(val)
+        pot = m.potential_energy(state)
+        for k, val in pot.items():
+            series[f"energy_{k}"] = val
+        series["energy_total"] = (series.get("energy_kinetic", 0.0) + series.get("energy_strain", 0.0)
+                                  + sum(pot.values()) + series.get("energy_dissipated", 0.0)
+                                  - series.get("energy_work_external", 0.0))
+        for c in list(m.components) + ([m.controller] if m.controller is not None else []):
+            h = getattr(c, "history", None)
+            if h is not None:
+                for k, val in h().items():
+                    series[k] = val
+        if m.controller is not None and hasattr(m.controller, "muscle_forces"):
+            series["muscle_force"] = np.asarray(m.controller.muscle_forces(self.control), float)
+        self.history["time"].append(state.t)
+        for k, val in series.items():
+            self.history.setdefault(k, []).append(val)
+        if self.keep_positions:
+            self.history.setdefault("positions", []).append(state.x.copy())
+        if self.writer is not None:
+            self.writer.write_frame(state.t, state.x, series)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, progress=None) -> "Simulation":
+        """Run to ``duration``. ``progress(t, duration, steps, wall)`` is called about 10 times a second.
+
+        Raises SimulationError (status unstable / inverted / error) with step, time and element;
+        everything recorded before stays in ``history`` (and in the writer's files).
+        """
+        m, integ = self.model, self.integrator
+        s0 = self.state
+        s1 = s0.copy()
+        t_end = self.duration
+        eps = 1e-12 * max(t_end, 1.0)
+        self._record(s0, self.energies())
+        self._next_frame = self.output_every
+        wall0 = _time.perf_counter()
+        last_prog = wall0
+        controller = m.controller
+        after = [c for c in m.components if hasattr(c, "after_step")]
+        X = m.X
+        try:
+            while s0.t < t_end - eps:
+                dt = min(self.dt, t_end - s0.t)
+                if controller is not None:
+                    controller.update(m, s0, self.control)
+                integ.step(m, s0, s1, self.control, dt)
+                for c in after:
+                    c.after_step(m, s1)
+                if controller is not None:
+                    controller.after_step(m, s1)
+                self.steps_taken += 1
+                n = s1.step
+                if self.check_every and n % self.check_every == 0:
+                    self._check(s1, integ)
+                s0, s1 = s1, s0
+                self.state = s0
+                if s0.t >= self._next_frame - eps or s0.t >= t_end - eps:
+                    self.max_displacement = max(self.max_displacement, float(np.linalg.norm(s0.x - X, axis=1).max()))
+                    self._record(s0, self.energies())
+                    while self._next_frame <= s0.t + eps:
+                        self._next_frame += self.output_every
+                for cb in self.callbacks:
+                    if cb(self, s0) is False:
+                        self.stopped_by_callback = True
+                        return self
+                if self.reestimate_every and n % self.reestimate_every == 0:
+                    self._reestimate()
+                if progress is not None:
+                    now = _time.perf_counter()
+                    if now - last_prog > 0.1:
+                        progress(s0.t, t_end, self.steps_taken, now - wall0)
+                        last_prog = now
+        finally:
+            self.state = s0
+            self.wall_time += _time.perf_counter() - wall0
+        if progress is not None:
+            progress(s0.t, t_end, self.steps_taken, self.wall_time)
+        return self
+
+    def _reestimate(self) -> None:
+        lim, src, idx = self.integrator.stable_dt(self.control)
+        self.dt_limit, self.dt_source, self.dt_index = lim, src, idx
+        if self.auto_dt:
+            new = self.safety * lim
+            # shrink at once; grow back only by a clear margin (each change refactorises the damping)
+            if new < self.dt or new > 1.25 * self.dt:
+                self.dt = new
+                self.dt_min = min(self.dt_min, new)
+        elif self.dt > lim and not self.allow_unstable:
+            st = self.state
+            raise SimulationError(
+                f"at step {st.step}, t = {st.t:.6g} s the stability limit fell to {lim:.4g} s "
+                f"(set by {self._source_text()}, e.g. by muscle stiffening) below the fixed dt = {self.dt:.4g} s; "
+                "use dt = \"auto\"", status="unstable", step=st.step, time=st.t, element=idx if src == "element" else None)
+
+    def _check(self, s, integ) -> None:
+        m = self.model
+        J, e = m.min_jacobian(s.x)
+        if not J > 0:
+            raise SimulationError(
+                f"inverted element {e} (J = {J:.3g}) at step {s.step}, t = {s.t:.6g} s; reduce dt or the load, "
+                f"or use a softer setting", status="inverted", step=s.step, time=s.t, element=e)
+        en = getattr(integ, "energy_n", None)
+        if en:
+            # energy balance: KE + W + V + D - W_ext = 0 for a stable run, so the kinetic energy can
+            # never exceed what the loads supplied, |V| + |W_ext| (W, D >= 0). A central-difference
+            # instability grows it exponentially past that bound.
+            supplied = abs(sum(c.potential_energy(m, s) for c in m.components)) + abs(en["work_external"])
+            ke = en["kinetic"]
+            if s.step <= 2:  # the initial state's own energy (initial velocity or deformation)
+                self._initial_energy = max(getattr(self, "_initial_energy", 0.0), ke + en["strain"])
+            self.energy_scale = max(self.energy_scale, supplied + getattr(self, "_initial_energy", 0.0))
+            if ke > 2.0 * self.energy_scale + 1e-9 and s.step > 2:
+                raise SimulationError(
+                    f"energy growth at step {s.step}, t = {s.t:.6g} s: kinetic energy {ke:.3g} J exceeds twice the "
+                    f"energy the loads supplied ({self.energy_scale:.3g} J); dt = {self.dt:.3g} s is unstable for this model",
+                    status="unstable", step=s.step, time=s.t)
