@@ -1,0 +1,231 @@
+"""Numba kernels of the contact search (private).
+
+All kernels are module-level ``@njit(cache=True)`` functions writing into preallocated outputs.
+Feature codes returned by the closest-point routine (Ericson, *Real-Time Collision Detection*,
+5.1.5): 0, 1, 2 = vertex a, b, c; 3, 4, 5 = edge ab, bc, ca; 6 = face interior.
+Edge ``e`` of triangle (a, b, c) is (a, b) for e = 0, (b, c) for e = 1, (c, a) for e = 2.
+
+Status codes written by the queries:
+0 far (no triangle within the search radius, or outside the grid): gap = +inf;
+1 active: closest point inside the surface, |gap| <= radius, gap >= -max_depth;
+2 outside the footprint of an open surface (closest feature on its boundary): gap = +inf;
+3 too deep behind the surface (gap < -max_depth): ignored, gap = +inf.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+FAR, ACTIVE, OUTSIDE, TOO_DEEP = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz, q):
+    """Closest point of triangle abc to p, written into q (3,); returns the feature code."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        q[0], q[1], q[2] = ax, ay, az
+        return 0
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        q[0], q[1], q[2] = bx, by, bz
+        return 1
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        q[0], q[1], q[2] = ax + v * abx, ay + v * aby, az + v * abz
+        return 3
+    cpx, cpy, cpz = px - cx, py - cy, pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        q[0], q[1], q[2] = cx, cy, cz
+        return 2
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        q[0], q[1], q[2] = ax + w * acx, ay + w * acy, az + w * acz
+        return 5
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        q[0], q[1], q[2] = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
+        return 4
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    q[0] = ax + abx * v + acx * w
+    q[1] = ay + aby * v + acy * w
+    q[2] = az + abz * v + acz * w
+    return 6
+
+
+@njit(cache=True)
+def _closest_points(points, verts, tris, tri_idx, closest, feature):
+    """Closest point of triangle tri_idx[i] to points[i], for every i (test/reference helper)."""
+    q = np.empty(3)
+    for i in range(points.shape[0]):
+        t = tri_idx[i]
+        a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
+        feature[i] = _closest_on_triangle(points[i, 0], points[i, 1], points[i, 2],
+                                          verts[a, 0], verts[a, 1], verts[a, 2],
+                                          verts[b, 0], verts[b, 1], verts[b, 2],
+                                          verts[c, 0], verts[c, 1], verts[c, 2], q)
+        closest[i, 0], closest[i, 1], closest[i, 2] = q[0], q[1], q[2]
+
+
+@njit(cache=True)
+def _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
+            radius, max_depth, gap, normal, closest, tri_out, status):
+    """Signed gap, normal and status of point i from its closest triangle/feature."""
+    closest[i, 0], closest[i, 1], closest[i, 2] = best_q[0], best_q[1], best_q[2]
+    tri_out[i] = best_t
+    if best_t < 0:
+        closest[i, 0], closest[i, 1], closest[i, 2] = np.nan, np.nan, np.nan
+    if best_t < 0 or best_d2 > radius * radius:
+        gap[i] = np.inf
+        normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+        status[i] = 0
+        tri_out[i] = -1
+        return
+    # pseudo-normal of the closest feature (Baerentzen & Aanaes 2005)
+    if best_f == 6:
+        nx, ny, nz = face_n[best_t, 0], face_n[best_t, 1], face_n[best_t, 2]
+        bnd = False
+    elif best_f >= 3:
+        e = best_f - 3
+        nx, ny, nz = edge_n[best_t, e, 0], edge_n[best_t, e, 1], edge_n[best_t, e, 2]
+        bnd = edge_bnd[best_t, e]
+    else:
+        v = tris[best_t, best_f]
+        nx, ny, nz = vert_n[v, 0], vert_n[v, 1], vert_n[v, 2]
+        bnd = vert_bnd[v]
+    if bnd:
+        gap[i] = np.inf
+        normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+        status[i] = 2
+        return
+    dx, dy, dz = p[0] - best_q[0], p[1] - best_q[1], p[2] - best_q[2]
+    dist = np.sqrt(best_d2)
+    s = 1.0 if dx * nx + dy * ny + dz * nz >= 0.0 else -1.0
+    g = s * dist
+    if g < -max_depth:
+        gap[i] = np.inf
+        normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+        status[i] = 3
+        return
+    gap[i] = g
+    status[i] = 1
+    # direction of steepest increase of the signed distance; the pseudo-normal on the surface
+    if dist > 1e-12 * (1.0 + abs(p[0]) + abs(p[1]) + abs(p[2])):
+        normal[i, 0], normal[i, 1], normal[i, 2] = s * dx / dist, s * dy / dist, s * dz / dist
+    else:
+        normal[i, 0], normal[i, 1], normal[i, 2] = nx, ny, nz
+
+
+@njit(cache=True)
+def _query_brute(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth,
+                 gap, normal, closest, tri_out, status):
+    """Closest triangle by examining every triangle: O(n_tri) per point (reference/benchmark)."""
+    q = np.empty(3)
+    best_q = np.empty(3)
+    p = np.empty(3)
+    for i in range(points.shape[0]):
+        p[0], p[1], p[2] = points[i, 0], points[i, 1], points[i, 2]
+        best_d2 = np.inf
+        best_t = -1
+        best_f = -1
+        for t in range(tris.shape[0]):
+            a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
+            f = _closest_on_triangle(p[0], p[1], p[2], verts[a, 0], verts[a, 1], verts[a, 2],
+                                     verts[b, 0], verts[b, 1], verts[b, 2],
+                                     verts[c, 0], verts[c, 1], verts[c, 2], q)
+            d2 = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2
+            if d2 < best_d2:
+                best_d2, best_t, best_f = d2, t, f
+                best_q[0], best_q[1], best_q[2] = q[0], q[1], q[2]
+        _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
+                radius, max_depth, gap, normal, closest, tri_out, status)
+
+
+@njit(cache=True)
+def _grid_count(verts, tris, origin, h, dims, radius, counts):
+    """Number of (cell, triangle) entries per cell: triangle AABBs grown by ``radius``."""
+    for t in range(tris.shape[0]):
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        for k in range(3):
+            mn = min(verts[tris[t, 0], k], verts[tris[t, 1], k], verts[tris[t, 2], k]) - radius
+            mx = max(verts[tris[t, 0], k], verts[tris[t, 1], k], verts[tris[t, 2], k]) + radius
+            lo[k] = max(0, int(np.floor((mn - origin[k]) / h)))
+            hi[k] = min(dims[k] - 1, int(np.floor((mx - origin[k]) / h)))
+        for i in range(lo[0], hi[0] + 1):
+            for j in range(lo[1], hi[1] + 1):
+                for k in range(lo[2], hi[2] + 1):
+                    counts[(i * dims[1] + j) * dims[2] + k] += 1
+
+
+@njit(cache=True)
+def _grid_fill(verts, tris, origin, h, dims, radius, start, items):
+    """Fill the CSR cell lists (``start`` from the counts' cumulative sum)."""
+    fill = start[:-1].copy()
+    for t in range(tris.shape[0]):
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        for k in range(3):
+            mn = min(verts[tris[t, 0], k], verts[tris[t, 1], k], verts[tris[t, 2], k]) - radius
+            mx = max(verts[tris[t, 0], k], verts[tris[t, 1], k], verts[tris[t, 2], k]) + radius
+            lo[k] = max(0, int(np.floor((mn - origin[k]) / h)))
+            hi[k] = min(dims[k] - 1, int(np.floor((mx - origin[k]) / h)))
+        for i in range(lo[0], hi[0] + 1):
+            for j in range(lo[1], hi[1] + 1):
+                for k in range(lo[2], hi[2] + 1):
+                    c = (i * dims[1] + j) * dims[2] + k
+                    items[fill[c]] = t
+                    fill[c] += 1
+
+
+@njit(cache=True)
+def _query_grid(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth,
+                origin, h, dims, start, items, gap, normal, closest, tri_out, status):
+    """Closest triangle within ``radius`` using the uniform grid.
+
+    Every triangle closer than ``radius`` to a point of cell c is listed in c (triangle AABBs are
+    grown by ``radius`` when the grid is built), so a query examines the one cell holding the point:
+    cost O(1) to locate it plus O(m_c) closest-point evaluations, m_c the triangles listed in it.
+    """
+    q = np.empty(3)
+    best_q = np.empty(3)
+    p = np.empty(3)
+    for i in range(points.shape[0]):
+        p[0], p[1], p[2] = points[i, 0], points[i, 1], points[i, 2]
+        best_d2 = np.inf
+        best_t = -1
+        best_f = -1
+        inside = True
+        cid = 0
+        for k in range(3):
+            r = (p[k] - origin[k]) / h
+            if not (r >= 0.0 and r < dims[k]):  # also rejects NaN
+                inside = False
+                break
+            cid = cid * dims[k] + int(r)
+        if inside:
+            for m in range(start[cid], start[cid + 1]):
+                t = items[m]
+                a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
+                f = _closest_on_triangle(p[0], p[1], p[2], verts[a, 0], verts[a, 1], verts[a, 2],
+                                         verts[b, 0], verts[b, 1], verts[b, 2],
+                                         verts[c, 0], verts[c, 1], verts[c, 2], q)
+                d2 = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2
+                if d2 < best_d2 or (d2 == best_d2 and t < best_t):
+                    best_d2, best_t, best_f = d2, t, f
+                    best_q[0], best_q[1], best_q[2] = q[0], q[1], q[2]
+        _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
+                radius, max_depth, gap, normal, closest, tri_out, status)
