@@ -1,0 +1,262 @@
+"""Element blocks: one cell type, one formulation, one material (total Lagrangian).
+
+hex8 formulations
+    ``full``    2x2x2 Gauss quadrature of W(F). Locks when nearly incompressible.
+    ``fbar``    (default) F-bar / mean dilatation: F_bar_q = (Jm / J_q)^{1/3} F_q, Jm = v / V0 the
+                element's volume-averaged J. With the split law W(F_bar) = W_iso(F) + U(Jm), so the
+                discrete energy is W_e = s [sum_q w0_q W_iso(F_q) + V0 U(Jm)]; forces and tangent are
+                its exact first and second derivatives.
+    ``reduced`` one point (uniform-gradient F = sum_a x_a (x) b_a, b_a = (1/V0) int dN_a/dX dV) plus
+                Flanagan-Belytschko (1981) stiffness hourglass control: q_alpha = sum_a x_a gamma_a,alpha,
+                gamma = Gamma - b (Gamma . X), W_hg = s khg / 2 sum_alpha |q_alpha|^2 with
+                khg = hourglass * mu * V0 * sum_a |b_a|^2 / 8 [N/m], mu = 2 (c10 + c01). A conservative
+                (energy) term: the hourglass force is its exact gradient, constant stiffness, objective.
+tet4 formulations
+    ``standard`` constant-strain tetrahedron.
+    ``anp``      averaged nodal pressure (Bonet & Burton 1998; NiftySim T4ANP): J_a = v_a / V_a with
+                 nodal volumes from a quarter of each adjacent element; W = sum_e s_e V_e W_iso(F_e)
+                 + sum_a m_a U(J_a), m_a = sum_{e ni a} s_e V_e / 4. This couples the elements around each
+                 node: the tangent has node blocks between every pair of nodes of a node's star.
+
+Every block is its energy: ``add_internal_forces`` adds -dW/dx and returns W, ``tangent`` is d2W/dx2.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..mesh.mesh import HEX8_FACES, TET4_FACES
+from . import _kernels as K
+from ._shape import HEX8_GAMMA, HEX8_GAUSS, HEX8_GAUSS_W, finish_gradients, hex8_shape, reference_gradients
+from ._sparse import BlockPattern
+
+FORMULATIONS = {"hex8": ("fbar", "full", "reduced"), "tet4": ("standard", "anp")}
+DEFAULT_FORMULATION = {"hex8": "fbar", "tet4": "standard"}
+
+
+class ElementBlock:
+    """A block of cells of one type with one formulation and one material.
+
+    Parameters
+    ----------
+    nodes : (n_nodes, 3) float64 [m], reference coordinates of the whole model (the block's conn
+        indexes into it; forces and tangents are sized by n_nodes)
+    conn : (ne, k) int64, k = 8 (hex8, VTK order) or 4 (tet4, VTK order)
+    cell_type : "hex8" | "tet4"
+    formulation : see the module docstring (None -> "fbar" for hex8, "standard" for tet4)
+    material : a :class:`tongue_fem.materials.Yeoh`
+    density : float [kg/m^3]
+    offset : int, index of the block's first cell in the model-wide cell numbering
+    hourglass : float [-], hourglass coefficient of the ``reduced`` hex8 (ignored otherwise)
+
+    Attributes
+    ----------
+    n_elements, volume0 (ne,) [m^3], char_length (ne,) [m] (reference smallest height:
+    hex8 V / largest face area, tet4 3 V / largest face area), density_scale (ne,) [-] (mass scaling,
+    ones by default; the integrator may overwrite it).
+    """
+
+    def __init__(self, nodes, conn, cell_type, formulation, material, density, offset=0, hourglass=0.1):
+        if cell_type not in FORMULATIONS:
+            raise ValueError(f"unknown cell type {cell_type!r}; expected 'hex8' or 'tet4'")
+        if formulation is None:
+            formulation = DEFAULT_FORMULATION[cell_type]
+        if formulation not in FORMULATIONS[cell_type]:
+            raise ValueError(f"unknown {cell_type} formulation {formulation!r}; expected one of "
+                             f"{FORMULATIONS[cell_type]}")
+        if not density > 0:
+            raise ValueError(f"density must be > 0, got {density!r}")
+        if hourglass < 0:
+            raise ValueError(f"hourglass must be >= 0, got {hourglass!r}")
+        X = np.ascontiguousarray(nodes, dtype=np.float64)
+        k = 8 if cell_type == "hex8" else 4
+        conn = np.ascontiguousarray(conn, dtype=np.int64).reshape(-1, k)
+        if conn.size and (conn.min() < 0 or conn.max() >= len(X)):
+            raise ValueError(f"{cell_type} connectivity references nodes outside 0..{len(X) - 1}")
+        self.cell_type = cell_type
+        self.formulation = formulation
+        self.conn = conn
+        self.n_elements = len(conn)
+        self.n_nodes = len(X)
+        self.offset = int(offset)
+        self.material = material
+        self.density = float(density)
+        self.hourglass = float(hourglass)
+        self.density_scale = np.ones(self.n_elements)
+        self.X = X
+        self._prm = np.ascontiguousarray(material.params, dtype=np.float64)
+
+        Jm, dxi, detJ, w = reference_gradients(X, conn, cell_type)
+        bad = np.argwhere(~(detJ > 0.0))
+        if len(bad):
+            e, q = (int(v) for v in bad[0])
+            raise ValueError(f"{cell_type} element {e} has non-positive reference Jacobian at Gauss point {q} "
+                             f"(det = {detJ[e, q]:.3e}, model cell {self.offset + e})")
+        self.dN = finish_gradients(Jm, dxi)  # (ne, nq, k, 3)
+        self.w0 = np.ascontiguousarray(detJ * w[None, :])  # (ne, nq) [m^3]
+        self.volume0 = self.w0.sum(axis=1)
+
+        Xe = X[conn]
+        if cell_type == "hex8":
+            fx = Xe[:, HEX8_FACES]  # (ne, 6, 4, 3)
+            area = 0.5 * np.linalg.norm(np.cross(fx[:, :, 2] - fx[:, :, 0], fx[:, :, 3] - fx[:, :, 1]), axis=2)
+            self.char_length = self.volume0 / area.max(axis=1)
+            N, _ = hex8_shape(HEX8_GAUSS)  # (nq, 8)
+            self._mass_w = np.einsum("eq,qa->ea", self.w0, N)  # int N_a dV, consistent-mass row sum / rho
+        else:
+            fx = Xe[:, TET4_FACES]
+            area = 0.5 * np.linalg.norm(np.cross(fx[:, :, 1] - fx[:, :, 0], fx[:, :, 2] - fx[:, :, 0]), axis=2)
+            self.char_length = 3.0 * self.volume0 / area.max(axis=1)
+            self._mass_w = np.repeat(self.volume0[:, None] / 4.0, 4, axis=1)
+
+        if formulation == "reduced":
+            self.bgrad = np.ascontiguousarray(np.einsum("eq,eqai->eai", self.w0, self.dN) / self.volume0[:, None, None])
+            GX = np.einsum("ac,eai->eci", HEX8_GAMMA, Xe)  # (ne, 4, 3): Gamma_alpha . X_i
+            self.gamma = np.ascontiguousarray(HEX8_GAMMA[None] - np.einsum("eai,eci->eac", self.bgrad, GX))
+            self.khg = self.hourglass * material.shear_modulus * self.volume0 * (self.bgrad ** 2).sum(axis=(1, 2)) / 8.0
+        if formulation == "anp":
+            self._Vn = np.zeros(self.n_nodes)
+            np.add.at(self._Vn, conn.ravel(), np.repeat(self.volume0 / 4.0, 4))
+            self._vn = np.zeros(self.n_nodes)
+            self._mn = np.zeros(self.n_nodes)
+            self._pn = np.zeros(self.n_nodes)
+            self._cofs = np.zeros((self.n_elements, 3, 3))
+            self._Js = np.zeros(self.n_elements)
+        self._pattern = None
+
+    # ------------------------------------------------------------------ checks
+    def _check(self, x, scale):
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.shape != (self.n_nodes, 3):
+            raise ValueError(f"x must have shape ({self.n_nodes}, 3), got {x.shape}")
+        if scale is None:
+            scale = np.ones(self.n_elements)
+        scale = np.ascontiguousarray(scale, dtype=np.float64)
+        if scale.shape != (self.n_elements,):
+            raise ValueError(f"scale must have shape ({self.n_elements},), got {scale.shape}")
+        return x, scale
+
+    # ------------------------------------------------------------------ mass and stability
+    def lumped_mass(self, n_nodes: int | None = None) -> np.ndarray:
+        """(n_nodes,) [kg] row-sum lumped mass: m_a = sum_e rho ds_e int N_a dV (rho V / 8 per node of a
+        parallelepiped hex8, rho V / 4 for tet4)."""
+        n = self.n_nodes if n_nodes is None else int(n_nodes)
+        m = np.zeros(n)
+        np.add.at(m, self.conn.ravel(), (self.density * self.density_scale[:, None] * self._mass_w).ravel())
+        return m
+
+    def wave_frequency(self, scale=None, density_scale=None) -> np.ndarray:
+        """(ne,) [rad/s] element frequency bound 2 c_d / L, c_d = sqrt(s (K + 4/3 mu) / (rho ds)).
+
+        Uses the small-strain moduli of the material and the reference char_length L.
+        """
+        s = np.ones(self.n_elements) if scale is None else np.asarray(scale, dtype=np.float64)
+        ds = self.density_scale if density_scale is None else np.asarray(density_scale, dtype=np.float64)
+        mu = self.material.shear_modulus
+        cd = np.sqrt(s * (self.material.bulk_modulus + 4.0 / 3.0 * mu) / (self.density * ds))
+        return 2.0 * cd / self.char_length
+
+    def jacobians(self, x) -> np.ndarray:
+        """(ne,) smallest det F over the element's points (hex8: the 2x2x2 Gauss points for every
+        formulation, reduced included; tet4: its single value)."""
+        x, _ = self._check(x, None)
+        out = np.empty(self.n_elements)
+        K._min_jacobians(x, self.conn, self.dN, out)
+        return out
+
+    # ------------------------------------------------------------------ forces
+    def add_internal_forces(self, x, scale, f) -> float:
+        """Add the elastic nodal forces -dW/dx [N] into f (n_nodes, 3); return W [J].
+
+        x : (n_nodes, 3) float64 [m]; scale : (ne,) float64 [-] (None -> ones), multiplies each
+        element's energy density; f : (n_nodes, 3) float64 C-contiguous [N], modified in place.
+        For ``anp`` the nodal volumetric energy uses m_a = sum_e s_e V_e / 4.
+        """
+        x, scale = self._check(x, scale)
+        if f.shape != (self.n_nodes, 3) or f.dtype != np.float64 or not f.flags.c_contiguous:
+            raise ValueError(f"f must be a C-contiguous float64 array of shape ({self.n_nodes}, 3)")
+        fm = self.formulation
+        if fm == "fbar":
+            return K._forces_fbar(x, self.conn, self.dN, self.w0, self.volume0, self._prm, scale, f)
+        if fm == "reduced":
+            return K._forces_reduced(x, self.conn, self.bgrad, self.gamma, self.volume0, self.khg, self._prm,
+                                     scale, f)
+        if fm == "anp":
+            return K._forces_anp(x, self.conn, self.dN, self.volume0, self._Vn, self._prm, scale, f,
+                                 self._vn, self._mn, self._pn, self._cofs, self._Js)
+        return K._forces_standard(x, self.conn, self.dN, self.w0, self._prm, scale, f)
+
+    def internal_forces(self, x, scale=None):
+        """Convenience: (f (n_nodes, 3) [N], W [J]) with f = -dW/dx."""
+        f = np.zeros((self.n_nodes, 3))
+        W = self.add_internal_forces(x, scale, f)
+        return f, W
+
+    def strain_energy(self, x, scale=None) -> float:
+        """W [J] (computes the forces too)."""
+        return self.internal_forces(x, scale)[1]
+
+    # ------------------------------------------------------------------ tangent
+    def _build_pattern(self):
+        n = self.n_nodes
+        k = self.conn.shape[1]
+        r = np.repeat(self.conn, k, axis=1).ravel()
+        c = np.tile(self.conn, (1, k)).ravel()
+        rows, cols = [r], [c]
+        if self.formulation == "anp":
+            # node -> elements and stars
+            order = np.argsort(self.conn.ravel(), kind="stable")
+            en = np.repeat(np.arange(self.n_elements), 4)[order]
+            counts = np.bincount(self.conn.ravel(), minlength=n)
+            ne_ptr = np.zeros(n + 1, np.int64)
+            np.cumsum(counts, out=ne_ptr[1:])
+            ne_elem = en.astype(np.int64)
+            ne_loc = np.empty((len(ne_elem), 4), np.int64)
+            st_ptr = np.zeros(n + 1, np.int64)
+            stars = []
+            for a in range(n):
+                es = ne_elem[ne_ptr[a]:ne_ptr[a + 1]]
+                if len(es) == 0:
+                    stars.append(np.zeros(0, np.int64))
+                    continue
+                star = np.unique(self.conn[es])
+                stars.append(star)
+                ne_loc[ne_ptr[a]:ne_ptr[a + 1]] = np.searchsorted(star, self.conn[es])
+                rows.append(np.repeat(star, len(star)))
+                cols.append(np.tile(star, len(star)))
+            st_ptr[1:] = np.cumsum([len(s) for s in stars])
+        pat = BlockPattern(n, np.concatenate(rows), np.concatenate(cols))
+        self._emap = pat.block_index(r, c).reshape(self.n_elements, k, k)
+        if self.formulation == "anp":
+            pr_ptr = np.zeros(n + 1, np.int64)
+            pr_ptr[1:] = np.cumsum([len(s) ** 2 for s in stars])
+            blk = [pat.block_index(np.repeat(s, len(s)), np.tile(s, len(s))) for s in stars if len(s)]
+            self._star = (ne_ptr, ne_elem, ne_loc, st_ptr, pr_ptr,
+                          np.concatenate(blk) if blk else np.zeros(0, np.int64))
+        self._pattern = pat
+
+    def tangent(self, x, scale=None) -> sp.csr_matrix:
+        """Consistent stiffness d2W/dx2 = -df/dx, scipy.sparse.csr_matrix (3 n_nodes, 3 n_nodes) [N/m],
+        dof order node-major (3 i + k). Exact second derivative of the discrete energy for every
+        formulation (material tangent by complex step, geometric terms analytic). The sparsity pattern
+        is fixed (built on the first call) and every call returns a new matrix sharing indices/indptr.
+        """
+        x, scale = self._check(x, scale)
+        if self._pattern is None:
+            self._build_pattern()
+        pat = self._pattern
+        data = np.zeros(pat.nnz)
+        fm = self.formulation
+        args = (self._emap, pat.base, pat.stride, data)
+        if fm == "fbar":
+            K._tangent_fbar(x, self.conn, self.dN, self.w0, self.volume0, self._prm, scale, *args)
+        elif fm == "reduced":
+            K._tangent_reduced(x, self.conn, self.bgrad, self.gamma, self.volume0, self.khg, self._prm, scale,
+                               *args)
+        elif fm == "anp":
+            K._tangent_anp(x, self.conn, self.dN, self.volume0, self._Vn, self._prm, scale, *args, *self._star,
+                           self._mn, self._vn, self._pn, self._cofs, self._Js)
+        else:
+            K._tangent_standard(x, self.conn, self.dN, self.w0, self._prm, scale, *args)
+        n3 = 3 * self.n_nodes
+        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(n3, n3), copy=False)
