@@ -5,11 +5,11 @@ Written incrementally and crash-safe (DESIGN.md section 5):
 * ``summary.json`` is written with ``status = "running"`` when the writer is created, then rewritten
   by :meth:`OutputWriter.finalize` (status ``"ok"``, ``"unstable"``, ``"inverted"``, ``"error"``,
   ``"interrupted"``, ...).
-* ``history.npz`` is rewritten periodically while frames are added (at the first frame, then at
-  most every ``flush_interval`` wall seconds (spending at most about a tenth of the wall
-  time on it) and at finalize. Every write goes to a temporary file in the same directory that
-  replaces the old one with :func:`os.replace` (atomic), so a reader or a crash never sees a
-  half-written file, and every array of the file holds the same whole frames.
+* ``history.npz`` is rewritten periodically while frames are added: at the first frame, then at
+  the first frame once ``flush_interval`` wall seconds have passed since the last rewrite (longer
+  if rewriting would otherwise take more than about a tenth of the wall time), and at finalize.
+  Every write goes to a temporary file in the same directory that replaces the old one with
+  :func:`os.replace` (atomic), so a reader or a crash never sees a half-written file, and every array of the file holds the same whole frames.
 * With ``vtu=True`` each frame is also written at once as ``frames/frame_%05d.vtu`` (reference
   points, point data ``displacement`` [m]), with ``frames.pvd`` listing the frames' times for ParaView.
 
@@ -408,9 +408,9 @@ class OutputWriter:
         if exc_type is None:
             self.finalize("ok", "")
             return False
-        if issubclass(exc_type, KeyboardInterrupt):
+        if issubclass(exc_type, (KeyboardInterrupt, SystemExit)):
             status = "interrupted"
-            message = "interrupted by the user (KeyboardInterrupt)"
+            message = f"interrupted ({exc_type.__name__})"
         else:
             status = getattr(exc, "status", None) or "error"
             message = f"{exc_type.__name__}: {exc}" if status == "error" else str(exc)

@@ -15,7 +15,6 @@ subject dotted, of a supine (lying) subject dashed; hard structures (palate, tee
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

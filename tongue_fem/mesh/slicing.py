@@ -111,9 +111,12 @@ def is_closed(poly) -> bool:
 def _segments(vertices, triangles, p, n):
     """Directed cut segments of the triangles by the plane.
 
-    Returns (keys (n_seg, 2, 2) int64 edge identities of the segment's start and end points,
-    points dict-free representation: unique edge keys (m, 2) and their points (m, 3), and the
-    segment endpoints as indices (n_seg, 2) into that unique list).
+    Returns ``(keys, points, seg)``: ``keys`` (m, 2) int64 the sorted node pairs of the crossed
+    edges (the identity of each crossing point), ``points`` (m, 3) their crossing points [m], and
+    ``seg`` (n_seg, 2) int64 indices into them of each cut triangle's segment (start, end),
+    oriented as ``n x N_triangle`` (counter-clockwise about ``n`` around the solid for outward
+    triangles): from the crossing of the triangle's positive -> negative edge to the crossing of
+    its negative -> positive edge.
     """
     tri = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     X = np.asarray(vertices, dtype=np.float64)
