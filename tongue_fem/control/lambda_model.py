@@ -1,0 +1,385 @@
+"""Muscle controllers: the lambda model (Feldman) and a direct-activation mode.
+
+Lambda model (paper section 3.1, eq. 1-2; DESIGN section 3). Per macro-fiber i of muscle m:
+
+    lambda_i(t) = w_i lambda_m(t),      lambda_m = fraction_m(t) x L_m        [m]
+    A_i = [ l_i(t - D) - lambda_i + mu dl_i/dt(t - D) ]^+                    [m]       (1)
+    T_i = rho_i (exp(c A_i) - 1) x f_v(dl_i/dt(t), l_rest_i)                  [N]       (2)
+
+* L_m: rest length of the muscle's longest fiber; w_i: the muscle's weights (rest length / L_m),
+  so a fraction 1 gives lambda_i = l_rest_i: the fiber sits exactly at threshold at rest and any
+  stretch recruits force (the stretch reflex). A muscle given no command has fraction 1 (reflex
+  only); a fraction < 1 is a central command (active at rest); > 1 raises the threshold.
+* rho_i = rho_m / n_f: the muscle's force capability (Table 1) shared equally by its fibers
+  (sum_i rho_i = rho_m).
+* l_i(t - D), dl_i/dt(t - D): from a :class:`DelayBuffer` of fiber lengths pushed at every
+  accepted step (``after_step``), linearly interpolated, with the rate a central difference of the
+  stored lengths (non-uniform steps allowed). The run's start is the rest posture: before t = 0 the
+  lengths are those at t = 0 and the rate 0.
+* f_v: force-velocity factor (Laboissiere et al. 1996, see :mod:`force_velocity`) of the CURRENT
+  rate dl/dt(t), from the state's nodal velocities: a mechanical property of the muscle (the GEPPETO
+  code uses the current rate too), not a delayed feedback signal.
+
+Normalised activation of a muscle (drives the activation stiffening): a_m = min(1, F_m / F_ref_m),
+F_m = sum of its fibers' tensions [N], F_ref_m = ``activation_ref`` x rho_m (default 1 x rho_m, the
+force at which exp(c A) = 2 for every fiber: A = ln 2 / c = 17 mm at c = 40). The cells of muscle m
+get element_scale = 1 + (s_max - 1) a_m, the maximum over the muscles containing a cell, with
+s_max = E_max / (6 C10) (110 kPa / 6.2 kPa = 17.7 for C10 = 1037 Pa) unless given.
+
+Direct activation (:class:`ActivationController`, as ArtiSynth drives its FEM muscles):
+T_i = e_m(t) F_max_m / n_f with excitation e_m in [0, 1] and F_max_m = ``max_force`` (default rho_m);
+a_m = e_m.
+
+Call order (per step, explicit or implicit): ``update(model, state, control)`` before the forces of
+the step (writes control.fiber_tension, fiber_activation, muscle_activation, element_scale), and
+``after_step(model, state)`` once the step is accepted (pushes the new lengths into the buffer).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .activation import max_stiffening_factor, stiffening_factor
+from .delay_buffer import DelayBuffer, DelayBufferError, capacity_for
+from .force_velocity import LABOISSIERE_1996, ForceVelocity
+from .schedule import Schedule, evaluate
+
+
+# --------------------------------------------------------------------------- common base
+class _MuscleController:
+    """Name resolution, per-muscle commands, stiffening, recording. Not used directly."""
+
+    def __init__(self, muscles, fibers, commands, default, s_max, c10, stiffening, record_interval,
+                 what: str):
+        self.muscles = list(muscles)
+        self.fibers = fibers
+        if fibers.n_muscles != len(self.muscles):
+            raise ValueError(f"fibers were built from {fibers.n_muscles} muscles, controller given {len(self.muscles)}")
+        self.names = [m.name for m in self.muscles]
+        self.n_muscles = len(self.muscles)
+        self.n_fibers = fibers.n_fibers
+        self.groups: dict[str, list[int]] = {}
+        for j, m in enumerate(self.muscles):
+            g = getattr(m, "group", None)
+            if g:
+                self.groups.setdefault(g, []).append(j)
+        self._what = what
+        self.commands = self._resolve(commands or {}, default, what)
+        # stiffening
+        self.stiffening = bool(stiffening)
+        self.s_max = float(s_max) if s_max is not None else max_stiffening_factor(c10)
+        self.muscle_cells = [np.asarray(getattr(m, "cells", np.zeros(0, np.int64)), dtype=np.int64).ravel()
+                             for m in self.muscles]
+        cells = [c for c in self.muscle_cells if c.size]
+        self._all_cells = np.unique(np.concatenate(cells)) if cells else np.zeros(0, np.int64)
+        # recording
+        self.record_interval = float(record_interval)
+        self._rec_t, self._rec_F, self._rec_a, self._rec_cmd = [], [], [], []
+        self._last_rec = -np.inf
+        self._peak_force = np.zeros(self.n_muscles)
+        self._peak_activation = np.zeros(self.n_muscles)
+        self._last_force = np.zeros(self.n_muscles)
+        self._last_activation = np.zeros(self.n_muscles)
+        self._last_cmd = np.array([evaluate(c, 0.0) for c in self.commands])
+
+    # ------------------------------------------------------------ names
+    def known_names(self) -> list[str]:
+        return sorted(set(self.names) | set(self.groups))
+
+    def muscle_indices(self, name: str) -> list[int]:
+        """Muscles a name refers to: a bundle ("GGP_L") or a group ("GGP": every side)."""
+        if name in self.names:
+            return [self.names.index(name)]
+        if name in self.groups:
+            return list(self.groups[name])
+        raise ValueError(f"unknown muscle {name!r}; known bundles and groups: {self.known_names()}")
+
+    def _resolve(self, spec: dict, default, what: str) -> list:
+        """One command (float or Schedule) per muscle; bundle names override group names."""
+        out = [default] * self.n_muscles
+        items = sorted(spec.items(), key=lambda kv: kv[0] in self.names)  # groups first, bundles last
+        for name, cmd in items:
+            cmd = Schedule.from_spec(cmd)
+            for j in self.muscle_indices(name):
+                out[j] = cmd
+        return out
+
+    def command_values(self, t: float) -> np.ndarray:
+        """Per-muscle command at time t (n_muscles,)."""
+        return np.array([evaluate(c, t) for c in self.commands])
+
+    # ------------------------------------------------------------ outputs
+    def muscle_forces(self, control) -> np.ndarray:
+        """Per-muscle force = sum of its fibers' tensions (n_muscles,) [N]."""
+        return np.bincount(self.fibers.fiber_muscle, weights=np.asarray(control.fiber_tension, float),
+                           minlength=self.n_muscles)
+
+    def _check_control(self, model, control):
+        if np.shape(control.fiber_tension) != (self.n_fibers,):
+            control.fiber_tension = np.zeros(self.n_fibers)
+        if np.shape(control.fiber_activation) != (self.n_fibers,):
+            control.fiber_activation = np.zeros(self.n_fibers)
+        if np.shape(control.muscle_activation) != (self.n_muscles,):
+            control.muscle_activation = np.zeros(self.n_muscles)
+        if self._all_cells.size and self.stiffening:
+            n = len(control.element_scale)
+            if self._all_cells[-1] >= n:
+                raise ValueError(f"muscle cell index {int(self._all_cells[-1])} out of range for "
+                                 f"control.element_scale of {n} cells")
+
+    def _apply_stiffening(self, control, a: np.ndarray) -> None:
+        if not self.stiffening or self._all_cells.size == 0:
+            return
+        es = control.element_scale
+        es[self._all_cells] = 1.0
+        s = stiffening_factor(a, self.s_max)
+        for j, cells in enumerate(self.muscle_cells):
+            if cells.size and s[j] > 1.0:
+                es[cells] = np.maximum(es[cells], s[j])
+
+    def _finish(self, t, control, forces, a, cmd):
+        self._last_force = forces
+        self._last_activation = a
+        self._last_cmd = cmd
+        np.maximum(self._peak_force, forces, out=self._peak_force)
+        np.maximum(self._peak_activation, a, out=self._peak_activation)
+        if t >= self._last_rec + self.record_interval * (1 - 1e-9):
+            self._last_rec = t
+            self._rec_t.append(float(t))
+            self._rec_F.append(forces.copy())
+            self._rec_a.append(a.copy())
+            self._rec_cmd.append(cmd.copy())
+
+    def frame(self) -> dict:
+        """Current per-muscle values (a snapshot for a runner recording its own frames)."""
+        return {"muscle_force": self._last_force.copy(), "muscle_activation": self._last_activation.copy(),
+                f"muscle_{self._what}": self._last_cmd.copy()}
+
+    def history(self) -> dict:
+        """Recorded values every ``record_interval`` [s] of update calls: ``time`` (n,) [s],
+        ``muscle_force`` (n, n_muscles) [N], ``muscle_activation`` (n, n_muscles) in [0, 1],
+        ``muscle_<command>`` (n, n_muscles) (the lambda fraction or the excitation). Columns
+        follow ``muscle_names``."""
+        n = len(self._rec_t)
+        shape = (n, self.n_muscles)
+        return {"time": np.asarray(self._rec_t, float),
+                "muscle_force": np.asarray(self._rec_F, float).reshape(shape),
+                "muscle_activation": np.asarray(self._rec_a, float).reshape(shape),
+                f"muscle_{self._what}": np.asarray(self._rec_cmd, float).reshape(shape)}
+
+    @property
+    def muscle_names(self) -> list[str]:
+        return list(self.names)
+
+    def _summary_common(self) -> dict:
+        return {"muscles": list(self.names),
+                "max_muscle_force_N": {n: float(v) for n, v in zip(self.names, self._peak_force)},
+                "final_muscle_force_N": {n: float(v) for n, v in zip(self.names, self._last_force)},
+                "max_muscle_activation": {n: float(v) for n, v in zip(self.names, self._peak_activation)},
+                "stiffening": self.stiffening, "s_max": self.s_max}
+
+
+# --------------------------------------------------------------------------- lambda model
+class LambdaController(_MuscleController):
+    """Feldman's lambda model with delayed length/rate feedback (see module docstring).
+
+    Parameters
+    ----------
+    muscles : list of muscle objects (``name``, ``group``, ``side``, ``cells``, ``fibers``,
+        ``rest_lengths``, ``weights``, ``rho``), the same list ``fibers`` was built from
+    fibers : MuscleFibers, the force component (gives the chains, rest lengths, weights)
+    c : float [1/m], exponential gain (40 for the 3D model, 112 in the 2D models)
+    mu : float [s], rate gain of the activation
+    delay : float [s], feedback delay D (0 allowed)
+    force_velocity : bool or ForceVelocity, the force-velocity factor (True: GEPPETO constants)
+    commands : {name: fraction or Schedule or spec}, lambda as a fraction of the muscle's longest
+        fiber rest length; names are bundles ("GGP_L") or groups ("GGP": both sides), a bundle
+        overriding its group; absent muscles get 1.0 (no central command, reflex only)
+    rho_override : {name: rho [N]} replacing the muscles' rho (bundle or group names)
+    dt_hint : float [s], smallest step expected (sizes the delay buffer; it grows if the step
+        turns out smaller, when ``auto_grow``)
+    capacity : int or None, explicit buffer capacity
+    auto_grow : bool, double the buffer when the delayed time would fall out of it
+    rate_window : float [s] or None, window of the delayed-rate difference quotient (None: central
+        difference of neighbouring samples)
+    activation_ref : float, F_ref_m = activation_ref x rho_m for the normalised activation
+    s_max, c10 : stiffening at full activation (s_max None: 110 kPa / (6 c10))
+    stiffening : bool, write control.element_scale
+    max_tension : float [N] or None, optional cap on each fiber's tension
+    record_interval : float [s], history sampling
+    """
+
+    def __init__(self, muscles, fibers, c: float = 40.0, mu: float = 0.01, delay: float = 0.015,
+                 force_velocity=True, commands: dict | None = None, rho_override: dict | None = None,
+                 dt_hint: float = 1e-5, capacity: int | None = None, auto_grow: bool = True,
+                 rate_window: float | None = None, activation_ref: float = 1.0, s_max: float | None = None,
+                 c10: float = 1037.0, stiffening: bool = True, max_tension: float | None = None,
+                 record_interval: float = 1e-3):
+        super().__init__(muscles, fibers, commands, 1.0, s_max, c10, stiffening, record_interval, "lambda_fraction")
+        self.c = float(c)
+        self.mu = float(mu)
+        self.delay = float(delay)
+        if self.delay < 0:
+            raise ValueError(f"delay must be >= 0, got {delay}")
+        if force_velocity is True:
+            self.fv = LABOISSIERE_1996
+        elif force_velocity is False or force_velocity is None:
+            self.fv = None
+        elif isinstance(force_velocity, ForceVelocity):
+            self.fv = force_velocity
+        else:
+            raise ValueError(f"force_velocity must be a bool or a ForceVelocity, got {force_velocity!r}")
+        self.rate_window = rate_window
+        self.activation_ref = float(activation_ref)
+        self.max_tension = max_tension
+        # per-muscle rho, per-fiber rho_i
+        rho_m = np.array([float(m.rho) for m in self.muscles])
+        for name, val in (rho_override or {}).items():
+            for j in self.muscle_indices(name):
+                rho_m[j] = float(val)
+        self.rho_muscle = rho_m
+        counts = np.bincount(fibers.fiber_muscle, minlength=self.n_muscles).astype(float)
+        self.rho_fiber = rho_m[fibers.fiber_muscle] / np.maximum(counts, 1)[fibers.fiber_muscle]
+        # lambda_i = w_i x fraction_m x L_m
+        L = np.zeros(self.n_muscles)
+        for j, ids in enumerate(fibers.muscle_fibers):
+            if ids.size:
+                L[j] = fibers.rest_lengths[ids].max()
+        self.longest_rest_length = L
+        self._lam_scale = fibers.weights * L[fibers.fiber_muscle]  # lambda_i / fraction_m [m]
+        # delay buffer of fiber lengths
+        self.dt_hint = float(dt_hint)
+        cap = int(capacity) if capacity is not None else capacity_for(self.delay, self.dt_hint, 8)
+        self.auto_grow = bool(auto_grow)
+        self.buffer = DelayBuffer(cap, self.n_fibers, delay=self.delay)
+        self._l = np.zeros(self.n_fibers)
+        self._ld = np.zeros(self.n_fibers)
+        self._rate_now = np.zeros(self.n_fibers)
+        self.last_lengths_delayed = np.zeros(self.n_fibers)
+        self.last_rates_delayed = np.zeros(self.n_fibers)
+        self.last_lambda = self._lam_scale * self.command_values(0.0)[fibers.fiber_muscle]
+
+    # ------------------------------------------------------------ pieces
+    def fiber_lambda(self, t: float) -> np.ndarray:
+        """lambda_i(t) (n_fibers,) [m]."""
+        return self._lam_scale * self.command_values(t)[self.fibers.fiber_muscle]
+
+    def muscle_lambda(self, t: float) -> np.ndarray:
+        """lambda_m(t) = fraction x longest rest length (n_muscles,) [m]."""
+        return self.command_values(t) * self.longest_rest_length
+
+    def activation(self, l_delayed, rate_delayed, lam) -> np.ndarray:
+        """A = max(0, l - lambda + mu dl/dt) [m] (eq. 1)."""
+        return np.maximum(0.0, np.asarray(l_delayed) - lam + self.mu * np.asarray(rate_delayed))
+
+    def tension(self, A, rate_now=None) -> np.ndarray:
+        """T = rho_i (exp(c A) - 1) f_v(dl/dt) [N] (eq. 2 times the force-velocity factor)."""
+        T = self.rho_fiber * np.expm1(self.c * np.asarray(A))
+        if self.fv is not None and rate_now is not None:
+            T = T * self.fv(rate_now, self.fibers.rest_lengths)
+        if self.max_tension is not None:
+            T = np.minimum(T, self.max_tension)
+        return T
+
+    def normalised_activation(self, forces) -> np.ndarray:
+        """a_m = min(1, F_m / (activation_ref rho_m)) (n_muscles,)."""
+        ref = self.activation_ref * self.rho_muscle
+        return np.clip(np.where(ref > 0, forces / np.where(ref > 0, ref, 1.0), 0.0), 0.0, 1.0)
+
+    # ------------------------------------------------------------ protocol
+    def update(self, model, state, control) -> None:
+        """Write control.fiber_tension/fiber_activation/muscle_activation/element_scale at state.t."""
+        self._check_control(model, control)
+        t = float(state.t)
+        if len(self.buffer) == 0:
+            self.buffer.push(t, self.fibers.fiber_lengths(state.x, self._l))
+        td = t - self.delay
+        try:
+            self.buffer.sample(td, out=self.last_lengths_delayed)
+            self.buffer.rate(td, h=self.rate_window, out=self.last_rates_delayed)
+        except DelayBufferError as e:
+            raise DelayBufferError(f"{e} (lambda controller: delay {self.delay:g} s, capacity "
+                                   f"{self.buffer.capacity}, dt_hint {self.dt_hint:g} s)") from None
+        lam = self.fiber_lambda(t)
+        self.last_lambda = lam
+        A = self.activation(self.last_lengths_delayed, self.last_rates_delayed, lam)
+        rate_now = None
+        if self.fv is not None:
+            rate_now = self.fibers.fiber_rates(state.x, state.v, self._rate_now)
+        T = self.tension(A, rate_now)
+        control.fiber_activation[:] = A
+        control.fiber_tension[:] = T
+        F = self.muscle_forces(control)
+        a = self.normalised_activation(F)
+        control.muscle_activation[:] = a
+        self._apply_stiffening(control, a)
+        self._finish(t, control, F, a, self.command_values(t))
+
+    def after_step(self, model, state) -> None:
+        """Push the fiber lengths of the accepted state (t, l (n_fibers,)) into the buffer."""
+        t = float(state.t)
+        b = self.buffer
+        if self.auto_grow and len(b) == b.capacity and len(b) >= 3 and b.time(2) > t - self.delay:
+            self._grow(2 * b.capacity)
+        b.push(t, self.fibers.fiber_lengths(state.x, self._l))
+
+    def _grow(self, capacity: int) -> None:
+        ts, vs = self.buffer.history()
+        nb = DelayBuffer(capacity, self.n_fibers, delay=self.delay)
+        for ti, vi in zip(ts, vs):
+            nb.push(ti, vi)
+        if self.buffer.overwritten:
+            nb._pushed += self.buffer._pushed - len(self.buffer)  # keep "start was dropped"
+        self.buffer = nb
+
+    def summary(self) -> dict:
+        d = self._summary_common()
+        d.update({"mode": "lambda", "c_per_m": self.c, "mu_s": self.mu, "delay_s": self.delay,
+                  "force_velocity": self.fv is not None, "buffer_capacity": self.buffer.capacity,
+                  "rho_N": {n: float(r) for n, r in zip(self.names, self.rho_muscle)},
+                  "lambda_fraction_final": {n: float(v) for n, v in zip(self.names, self._last_cmd)}})
+        return d
+
+
+# --------------------------------------------------------------------------- direct activation
+class ActivationController(_MuscleController):
+    """Direct activation: T_i = e_m(t) F_max_m / n_f, e_m in [0, 1] (ArtiSynth-style driving).
+
+    Parameters
+    ----------
+    muscles, fibers : as for LambdaController
+    excitations : {name: value in [0, 1] or Schedule/spec}, bundles or groups; absent muscles get 0
+    max_force : {name: F_max [N]} (default: each muscle's rho)
+    s_max, c10, stiffening, record_interval : as for LambdaController
+    """
+
+    def __init__(self, muscles, fibers, excitations: dict | None = None, max_force: dict | None = None,
+                 s_max: float | None = None, c10: float = 1037.0, stiffening: bool = True,
+                 record_interval: float = 1e-3):
+        super().__init__(muscles, fibers, excitations, 0.0, s_max, c10, stiffening, record_interval, "excitation")
+        Fm = np.array([float(m.rho) for m in self.muscles])
+        for name, val in (max_force or {}).items():
+            for j in self.muscle_indices(name):
+                Fm[j] = float(val)
+        self.max_force = Fm
+        counts = np.bincount(fibers.fiber_muscle, minlength=self.n_muscles).astype(float)
+        self.fiber_max_force = Fm[fibers.fiber_muscle] / np.maximum(counts, 1)[fibers.fiber_muscle]
+
+    def update(self, model, state, control) -> None:
+        self._check_control(model, control)
+        t = float(state.t)
+        e = np.clip(self.command_values(t), 0.0, 1.0)
+        ef = e[self.fibers.fiber_muscle]
+        control.fiber_activation[:] = ef
+        control.fiber_tension[:] = ef * self.fiber_max_force
+        control.muscle_activation[:] = e
+        self._apply_stiffening(control, e)
+        self._finish(t, control, self.muscle_forces(control), e, e)
+
+    def after_step(self, model, state) -> None:
+        """Nothing to remember (no feedback)."""
+        return None
+
+    def summary(self) -> dict:
+        d = self._summary_common()
+        d.update({"mode": "activation", "max_force_N": {n: float(v) for n, v in zip(self.names, self.max_force)}})
+        return d
