@@ -1,0 +1,186 @@
+"""Library entry points that do what the CLI does: :func:`run_scene` and :func:`info`."""
+from __future__ import annotations
+
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from .build import Built, build_model
+from .model import SimulationError
+from .scene import SceneConfig, load_scene
+from .simulation import Result, Simulation
+
+
+def _n_elements(mesh) -> dict:
+    return {"hex8": mesh.n_cells("hex8"), "tet4": mesh.n_cells("tet4")}
+
+
+def _volume(built: Built) -> float:
+    return float(sum(b.volume0.sum() for b in built.model.blocks))
+
+
+def info(scene, overrides=None) -> dict:
+    """The built model without running it (what ``tongue-sim info --json`` prints).
+
+    Keys: n_nodes, n_elements {hex8, tet4}, mass_kg, volume_m3 (deformable cells), muscles {name:
+    {n_elements, n_fibers, rho_N}}, node_sets {name: n}, contact {pair: {n_faces, n_nodes}},
+    stable_dt_s (and what sets it), n_fixed_nodes, rigid_bodies, components, added_mass_kg.
+    """
+    built = scene if isinstance(scene, Built) else build_model(scene, overrides)
+    m = built.model
+    integ = built.integrator
+    control = m.passive_control()
+    if m.controller is not None:
+        m.controller.update(m, m.initial_state(), control)
+    dt, src, idx = integ.stable_dt(control)
+    out = {
+        "scene": built.config["scene"]["name"],
+        "source": built.config["mesh"]["source"],
+        "n_nodes": m.n_nodes,
+        "n_elements": _n_elements(m.mesh),
+        "formulation": {b.cell_type: b.formulation for b in m.blocks},
+        "mass_kg": m.total_mass(),
+        "added_mass_kg": m.added_mass,
+        "volume_m3": _volume(built),
+        "n_fixed_nodes": int(m.fixed.sum()),
+        "rigid_bodies": {rb.name: {"n_nodes": int(len(rb.nodes)), "mass_kg": rb.mass} for rb in m.rigid_bodies},
+        "components": [c.name for c in m.components],
+        "muscles": {},
+        "node_sets": {k: int(len(v)) for k, v in m.mesh.node_sets.items()},
+        "contact": {},
+        "stable_dt_s": float(dt),
+        "stable_dt_set_by": src if src != "element" else f"element {idx}",
+        "integrator": integ.name,
+    }
+    for mu in m.muscles:
+        out["muscles"][mu.name] = {"group": mu.group, "n_elements": int(len(mu.cells)), "n_fibers": int(mu.n_fibers),
+                                   "rho_N": float(mu.rho)}
+    for c in m.components:
+        if c.name == "contact":
+            for p in c.pairs:
+                out["contact"][p.name] = {"n_faces": int(getattr(p.target, "n_faces", 0)), "n_nodes": int(len(p.nodes))}
+    return out
+
+
+def _muscle_summary(model, hist) -> dict:
+    if not model.muscles or "muscle_force" not in hist or not len(hist["muscle_force"]):
+        return {}
+    F = np.asarray(hist["muscle_force"], float)  # (frames, n_muscles)
+    out = {}
+    for i, mu in enumerate(model.muscles):
+        out[mu.name] = {"max_force_N": float(np.nanmax(F[:, i])), "final_force_N": float(F[-1, i])}
+    groups = {}
+    for i, mu in enumerate(model.muscles):
+        groups.setdefault(mu.group, []).append(i)
+    for g, idx in groups.items():
+        if len(idx) > 1 or g not in out:
+            s = F[:, idx].sum(1)
+            out[g] = {"max_force_N": float(np.nanmax(s)), "final_force_N": float(s[-1]), "bundles": [model.muscles[i].name for i in idx]}
+    return out
+
+
+def summarize(built: Built, sim: Simulation | None, status: str, message: str, wall: float) -> dict:
+    m = built.model
+    out = {
+        "status": status, "message": message,
+        "n_nodes": m.n_nodes, "n_elements": _n_elements(m.mesh), "mass_kg": m.total_mass(),
+        "added_mass_kg": m.added_mass, "volume_m3": _volume(built),
+        "integrator": built.integrator.name, "wall_time_s": wall,
+    }
+    if sim is None:
+        return out
+    st = sim.state
+    disp = np.linalg.norm(st.x - m.X, axis=1)
+    hist = sim.history
+    energy = {}
+    for k, v in hist.items():
+        if k.startswith("energy_") and len(v):
+            energy[k[7:]] = float(v[-1])
+    out.update({
+        "steps": sim.steps_taken, "dt": sim.dt, "dt_min": sim.dt_min, "dt_limit": sim.dt_limit,
+        "simulated_time": st.t,
+        "max_displacement_m": max(sim.max_displacement, float(disp.max()) if np.isfinite(disp).all() else np.nan),
+        "final_displacement_m": float(disp.max()),
+        "energy": energy,
+        "muscles": _muscle_summary(m, hist),
+        "contact": {},
+        "steps_per_second": sim.steps_taken / wall if wall > 0 else None,
+        "wall_s_per_simulated_s": wall / st.t if st.t > 0 else None,
+    })
+    for c in m.components:
+        if hasattr(c, "summary") and c.name == "contact":
+            out["contact"] = c.summary()
+    if m.controller is not None and hasattr(m.controller, "summary"):
+        out["controller"] = m.controller.summary()
+    return out
+
+
+def run_scene(scene, output: str | Path | None = None, duration: float | None = None, overrides=None,
+              progress=None, write: bool = True, callbacks=None) -> Result:
+    """Run a scene (path, dict or SceneConfig) as ``tongue-sim run`` does.
+
+    Writes summary.json, history.npz, contour.png (and frames/*.vtu) in the output directory as the
+    run goes, unless ``write`` is False. A run stopped by an instability, an inverted element, an
+    exception or Ctrl-C leaves readable files and a summary whose ``status`` says why; the status
+    is also in the returned :class:`Result` (KeyboardInterrupt is re-raised after writing).
+    """
+    ov = list(overrides or []) if not isinstance(overrides, dict) else [f"{k}={v!r}" for k, v in overrides.items()]
+    if duration is not None:
+        ov.append(f"scene.duration={float(duration)!r}")
+    if output is not None:
+        ov.append(f"output.directory={str(output)!r}")
+    cfg: SceneConfig = load_scene(scene, ov or None)
+    wall0 = _time.perf_counter()
+    built = build_model(cfg)
+    m = built.model
+    directory = Path(cfg["output"]["directory"])
+    writer = None
+    if write:
+        from .output import OutputWriter
+
+        surfaces = built.anatomy.surfaces if built.anatomy is not None else {}
+        writer = OutputWriter(directory, m.mesh, every=cfg["output"]["every"], vtu=cfg["output"]["vtu"],
+                              scene=cfg.to_dict(), muscle_names=[mu.name for mu in m.muscles], surfaces=surfaces,
+                              contour_cell_set=built.tongue_cell_set)
+    sim = None
+    status, message = "ok", ""
+    interrupted = None
+    try:
+        sim = Simulation(m, built.integrator, writer=writer, callbacks=list(callbacks or []), **built.settings)
+        sim.run(progress=progress)
+        if getattr(sim, "stopped_by_callback", False):
+            message = "stopped by callback"
+    except SimulationError as exc:
+        status, message = exc.status, str(exc)
+    except KeyboardInterrupt as exc:
+        status, message, interrupted = "interrupted", "interrupted by the user (Ctrl-C)", exc
+    except Exception as exc:  # keep what was written, say why
+        status, message = "error", f"{type(exc).__name__}: {exc}"
+        interrupted = exc
+    wall = _time.perf_counter() - wall0
+    summary = summarize(built, sim, status, message, wall)
+    if writer is not None:
+        summary = writer.finalize(status, message, summary)
+        if cfg["output"]["contour"] and sim is not None:
+            try:
+                from .plotting import plot_result
+
+                plot_result(directory)
+            except Exception as exc:  # a plot must never lose the run
+                summary.setdefault("warnings", []).append(f"contour plot failed: {exc}")
+    if interrupted is not None and isinstance(interrupted, KeyboardInterrupt):
+        raise interrupted
+    hist = {}
+    if sim is not None:
+        for k, v in sim.history.items():
+            try:
+                hist[k] = np.asarray(v)
+            except ValueError:
+                hist[k] = v
+    res = Result(status, message, summary, hist, sim.state if sim else None, m, directory if write else None)
+    res.built = built
+    res.simulation = sim
+    if status == "error" and interrupted is not None and not write:
+        raise interrupted
+    return res

@@ -1,0 +1,132 @@
+"""The scene-file schema: every section and key a scene may hold, with type, default, unit and doc.
+
+This table is the single source of truth for validation (``tongue_fem.scene``) and for the key
+reference in the README (``scripts/scene_reference.py`` prints it as Markdown).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Key:
+    name: str
+    kind: str               # "float", "int", "bool", "str", "vec3", "floats", "strs", "table", "dt", "head", "number_or_list"
+    default: object = None
+    unit: str = ""
+    doc: str = ""
+    choices: tuple = ()
+    min: float | None = None      # inclusive lower bound
+    gt: float | None = None       # exclusive lower bound
+    max: float | None = None      # inclusive upper bound
+    required: bool = False
+
+
+SECTIONS: dict = {
+    "scene": [
+        Key("name", "str", "scene", doc="name of the run (default output folder results/<name>)"),
+        Key("duration", "float", 1.0, "s", "simulated time", gt=0.0),
+        Key("description", "str", "", doc="free text, copied to summary.json"),
+    ],
+    "mesh": [
+        Key("source", "str", "builtin:box", doc="builtin:tongue | builtin:box | icp:<dir> | <meshio file>"),
+        Key("resolution", "str", "medium", doc="builtin:tongue resolution", choices=("coarse", "medium", "fine")),
+        Key("size", "vec3", [0.04, 0.02, 0.02], "m", "builtin:box edge lengths", gt=0.0),
+        Key("divisions", "ints3", [8, 4, 4], "", "builtin:box cells along x, y, z", min=1),
+        Key("origin", "vec3", [0.0, 0.0, 0.0], "m", "builtin:box lower corner"),
+        Key("distortion", "float", 0.0, "", "builtin:box random interior-node shift, fraction of a cell", min=0.0, max=0.45),
+        Key("element", "str", "hex8", doc="builtin:box and builtin:tongue cell type", choices=("hex8", "tet4")),
+        Key("formulation", "str", "fbar", doc="hex8 formulation", choices=("full", "fbar", "reduced")),
+        Key("tet_formulation", "str", "standard", doc="tet4 formulation", choices=("standard", "anp")),
+        Key("hourglass", "float", 0.1, "", "reduced hex8: hourglass stiffness coefficient", min=0.0),
+        Key("scale", "float", 1.0, "", "factor applied to the coordinates of a meshio file (e.g. 1e-3 for mm)", gt=0.0),
+    ],
+    "material": [
+        Key("model", "str", "yeoh", doc="passive law", choices=("yeoh", "neo_hookean", "mooney_rivlin")),
+        Key("c10", "float", 1037.0, "Pa", "Yeoh/Mooney-Rivlin C10 (neo-Hookean: shear modulus / 2)", gt=0.0),
+        Key("c20", "float", 486.0, "Pa", "Yeoh C20 (ignored for neo-Hookean and Mooney-Rivlin)", min=0.0),
+        Key("c30", "float", 0.0, "Pa", "Yeoh C30", min=0.0),
+        Key("c01", "float", 0.0, "Pa", "Mooney-Rivlin C01", min=0.0),
+        Key("bulk_modulus", "float", None, "Pa", "K of U = K/2 (J-1)^2; default 10 x C10 (ArtiSynth's port)", gt=0.0),
+        Key("density", "float", 1000.0, "kg/m^3", "tissue density", gt=0.0),
+        Key("max_young_modulus", "float", 110.0e3, "Pa", "small-strain Young modulus at full activation (stiffening cap)", gt=0.0),
+    ],
+    "fixed": "list",        # [[fixed]] nodes = selector
+    "prescribed": "list",   # [[prescribed]] nodes, displacement, ramp_time
+    "load": "list",         # [[load]] nodes, total_force
+    "gravity": [
+        Key("acceleration", "float", 9.81, "m/s^2", "magnitude", min=0.0),
+        Key("head", "head", "upright", "", "upright | supine | prone | head_down | pitch angle in degrees (90 = supine)"),
+        Key("direction", "vec3", None, "", "explicit direction of gravity (normalised); overrides head"),
+    ],
+    "damping": [
+        Key("alpha", "float", 0.0, "1/s", "mass-proportional Rayleigh constant", min=0.0),
+        Key("beta", "float", 0.0, "s", "stiffness-proportional Rayleigh constant (K0 = reference tangent)", min=0.0),
+        Key("beta_treatment", "str", "implicit", doc="implicit: averaged velocities, undamped step limit; explicit: damped limit",
+            choices=("implicit", "explicit")),
+    ],
+    "time": [
+        Key("integrator", "str", "central_difference", doc="time integrator",
+            choices=("central_difference", "backward_euler", "newmark", "static")),
+        Key("dt", "dt", "auto", "s", "\"auto\" (safety x stable limit, re-estimated) or a step in s"),
+        Key("safety", "float", 0.9, "", "fraction of the stable step used by dt = \"auto\"", gt=0.0, max=1.0),
+        Key("allow_unstable", "bool", False, doc="accept a dt above the stability limit"),
+        Key("quality", "str", None, doc="preset: preview | paper | converged (see README)", choices=("preview", "paper", "converged")),
+        Key("check_every", "int", 1, "", "steps between J <= 0 / energy checks", min=1),
+        Key("reestimate_every", "int", 50, "", "steps between stable-step re-estimates (0: never)", min=0),
+        Key("mass_scaling_dt", "float", None, "s", "selective mass scaling: raise each element's step to this target", gt=0.0),
+        Key("tolerance", "float", 1e-6, "", "implicit: Newton tolerance on the relative residual", gt=0.0),
+        Key("max_iterations", "int", 25, "", "implicit: Newton iterations per step", min=1),
+        Key("load_steps", "int", 10, "", "static: load increments", min=1),
+    ],
+    "contact": [
+        Key("pairs", "strs", [], "", "contact pairs: anatomy surfaces (hard_palate, soft_palate, mandible) or [contact.surfaces] names"),
+        Key("fkn", "number_or_list", 0.1, "", "normal stiffness factor (Ansys FKN), one or one per pair", gt=0.0),
+        Key("ftoln", "number_or_list", 2.0e-4, "m", "allowed penetration (Ansys FTOLN), one or one per pair", gt=0.0),
+        Key("friction", "float", 0.0, "", "Coulomb friction coefficient", min=0.0),
+        Key("nodes", "str", None, "", "contact nodes for [contact.surfaces] pairs (selector; default: boundary nodes)"),
+        Key("surfaces", "table", {}, "", "extra rigid targets: [contact.surfaces.NAME] type = plane | sphere | mesh"),
+    ],
+    "hyoid": [
+        Key("spring_stiffness", "float", 25.0, "N/m", "stiffness of each hyoid spring", min=0.0),
+        Key("mass", "float", 0.005, "kg", "hyoid bone mass (sets its density)", gt=0.0),
+    ],
+    "muscles": [
+        Key("model", "str", "lambda", doc="lambda (equilibrium point) | activation (direct excitation)", choices=("lambda", "activation")),
+        Key("c", "float", 40.0, "1/m", "lambda model gain of M = rho (exp(c A) - 1)", gt=0.0),
+        Key("mu", "float", 0.01, "s", "lambda model velocity gain", min=0.0),
+        Key("delay", "float", 0.015, "s", "feedback delay", min=0.0),
+        Key("force_velocity", "bool", True, doc="Laboissiere et al. 1996 force-velocity factor"),
+        Key("stiffening", "bool", True, doc="activation stiffening of the cells of active muscles"),
+        Key("lambda", "table", {}, "", "central command per muscle, fraction of its longest fiber's rest length"),
+        Key("schedule", "table", {}, "", "per muscle: list of [time_s, fraction] targets, linear between them"),
+        Key("rho", "table", {}, "N", "override of the force capability rho per muscle (Table 1)"),
+        Key("excitation", "table", {}, "", "activation model: excitation in [0, 1] per muscle"),
+        Key("max_force", "table", {}, "N", "activation model: maximal force per muscle (default rho)"),
+    ],
+    "output": [
+        Key("directory", "str", None, doc="output folder (default results/<scene name>)"),
+        Key("every", "float", 0.01, "s", "time between frames", gt=0.0),
+        Key("vtu", "bool", False, doc="write frames/*.vtu for ParaView"),
+        Key("contour", "bool", True, doc="write contour.png at the end"),
+    ],
+}
+
+LIST_SECTIONS = {
+    "fixed": [Key("nodes", "selector", None, "", "node-set name, selector (\"x <= 0.0\", \"z > 0.01 and y < 0\") or list of them", required=True)],
+    "prescribed": [
+        Key("nodes", "selector", None, "", "nodes to drive", required=True),
+        Key("displacement", "vec3", None, "m", "final displacement", required=True),
+        Key("ramp_time", "float", 0.0, "s", "linear ramp duration (0: applied at once)", min=0.0),
+    ],
+    "load": [
+        Key("nodes", "selector", None, "", "nodes sharing the load", required=True),
+        Key("total_force", "vec3", None, "N", "constant force split over the nodes by lumped mass", required=True),
+    ],
+}
+
+SURFACE_KEYS = {
+    "plane": {"type", "point", "normal"},
+    "sphere": {"type", "center", "radius"},
+    "mesh": {"type", "file", "scale", "flip"},
+}
