@@ -5,6 +5,8 @@ closed). :class:`ContactPair` binds model nodes to a target; :class:`Contact` is
 component (``name = "contact"``) that applies the penalties, updates the multipliers in
 ``after_step`` and reports ``summary()`` / ``history()``.
 """
+from .contact import DEFAULT_FTOLN, Contact, ContactPair
 from .targets import OrientationError, Plane, Query, Sphere, TriangleSurface
 
-__all__ = ["OrientationError", "Plane", "Query", "Sphere", "TriangleSurface"]
+__all__ = ["DEFAULT_FTOLN", "Contact", "ContactPair", "OrientationError", "Plane", "Query", "Sphere",
+           "TriangleSurface"]
