@@ -32,8 +32,10 @@ class BlockPattern:
         for r in range(3):
             for c in range(3):
                 indices[self.base + r * self.stride + c] = 3 * bcol + c
-        self.indptr = indptr
-        self.indices = indices
+        # scipy keeps int32 index arrays as they are (int64 ones would be copied on every call)
+        itype = np.int32 if 9 * len(key) < 2 ** 31 - 1 else np.int64
+        self.indptr = indptr.astype(itype)
+        self.indices = indices.astype(itype)
         self.nnz = 9 * len(key)
 
     def block_index(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

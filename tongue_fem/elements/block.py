@@ -239,7 +239,8 @@ class ElementBlock:
         """Consistent stiffness d2W/dx2 = -df/dx, scipy.sparse.csr_matrix (3 n_nodes, 3 n_nodes) [N/m],
         dof order node-major (3 i + k). Exact second derivative of the discrete energy for every
         formulation (material tangent by complex step, geometric terms analytic). The sparsity pattern
-        is fixed (built on the first call) and every call returns a new matrix sharing indices/indptr.
+        is fixed (built on the first call, with the scatter maps); later calls only fill the data array.
+        Each call returns a new matrix (its own copies of indices/indptr; sorted, no duplicates).
         """
         x, scale = self._check(x, scale)
         if self._pattern is None:
@@ -259,4 +260,11 @@ class ElementBlock:
         else:
             K._tangent_standard(x, self.conn, self.dN, self.w0, self._prm, scale, *args)
         n3 = 3 * self.n_nodes
-        return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(n3, n3), copy=False)
+        # assemble the matrix object directly (no format checks); the index arrays are copied (a memcpy)
+        # so that in-place edits of the returned matrix (eliminate_zeros, ...) cannot corrupt the pattern
+        Kt = sp.csr_matrix((n3, n3))
+        Kt.data = data
+        Kt.indices = pat.indices.copy()
+        Kt.indptr = pat.indptr.copy()
+        Kt.has_sorted_indices = True
+        return Kt
