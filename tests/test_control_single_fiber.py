@@ -8,8 +8,9 @@ genioglossus (rho_i = 29 N / 10) carrying 50 g, rest length 4 cm.
 Linearised about the equilibrium the loop is m s^2 + b s + k (1 + mu s) e^{-s D} = 0 with
 k = c (rho f_v(0) + m g) (the reflex stiffness rho c exp(c A)) plus the instantaneous damping of the
 force-velocity factor: a higher gain c means a stiffer, faster loop that the delay destabilises.
-For these numbers the rightmost root is at Re s = -37, -26, -15 1/s for c = 40 and D = 10, 15,
-20 ms (stable), and at +11 1/s for c = 112 with D = 20 ms (unstable).
+For these numbers the rightmost root is at Re s = -39, -27, -16 1/s for c = 40 and D = 10, 15,
+20 ms (stable; c = 40 turns unstable only near D = 40 ms), and at +11 1/s for c = 112 with D = 20 ms
+(unstable; -26 1/s with D = 10 ms).
 """
 import types
 
