@@ -69,8 +69,20 @@ class _MuscleController:
         self.s_max = float(s_max) if s_max is not None else max_stiffening_factor(c10)
         self.muscle_cells = [np.asarray(getattr(m, "cells", np.zeros(0, np.int64)), dtype=np.int64).ravel()
                              for m in self.muscles]
-        cells = [c for c in self.muscle_cells if c.size]
-        self._all_cells = np.unique(np.concatenate(cells)) if cells else np.zeros(0, np.int64)
+        pc = [c for c in self.muscle_cells if c.size]
+        pm = [np.full(c.size, j, np.int64) for j, c in enumerate(self.muscle_cells) if c.size]
+        if pc:
+            pc, pm = np.concatenate(pc), np.concatenate(pm)
+            order = np.argsort(pc, kind="stable")
+            pc, pm = pc[order], pm[order]
+            self._all_cells, self._cell_start = np.unique(pc, return_index=True)
+            self._pair_muscle = pm
+        else:
+            self._all_cells = np.zeros(0, np.int64)
+            self._cell_start = np.zeros(0, np.int64)
+            self._pair_muscle = np.zeros(0, np.int64)
+        self._constant_commands = all(not callable(c) for c in self.commands)
+        self._const_values = np.array([evaluate(c, 0.0) for c in self.commands]) if self._constant_commands else None
         # recording
         self.record_interval = float(record_interval)
         self._rec_t, self._rec_F, self._rec_a, self._rec_cmd = [], [], [], []
@@ -105,6 +117,8 @@ class _MuscleController:
 
     def command_values(self, t: float) -> np.ndarray:
         """Per-muscle command at time t (n_muscles,)."""
+        if self._constant_commands:
+            return self._const_values.copy()
         return np.array([evaluate(c, t) for c in self.commands])
 
     # ------------------------------------------------------------ outputs
@@ -129,12 +143,9 @@ class _MuscleController:
     def _apply_stiffening(self, control, a: np.ndarray) -> None:
         if not self.stiffening or self._all_cells.size == 0:
             return
-        es = control.element_scale
-        es[self._all_cells] = 1.0
+        # every cell of a muscle gets the largest factor among the muscles containing it
         s = stiffening_factor(a, self.s_max)
-        for j, cells in enumerate(self.muscle_cells):
-            if cells.size and s[j] > 1.0:
-                es[cells] = np.maximum(es[cells], s[j])
+        control.element_scale[self._all_cells] = np.maximum.reduceat(s[self._pair_muscle], self._cell_start)
 
     def _finish(self, t, control, forces, a, cmd):
         self._last_force = forces
@@ -299,7 +310,8 @@ class LambdaController(_MuscleController):
         except DelayBufferError as e:
             raise DelayBufferError(f"{e} (lambda controller: delay {self.delay:g} s, capacity "
                                    f"{self.buffer.capacity}, dt_hint {self.dt_hint:g} s)") from None
-        lam = self.fiber_lambda(t)
+        cmd = self.command_values(t)
+        lam = self._lam_scale * cmd[self.fibers.fiber_muscle]
         self.last_lambda = lam
         A = self.activation(self.last_lengths_delayed, self.last_rates_delayed, lam)
         rate_now = None
@@ -312,7 +324,7 @@ class LambdaController(_MuscleController):
         a = self.normalised_activation(F)
         control.muscle_activation[:] = a
         self._apply_stiffening(control, a)
-        self._finish(t, control, F, a, self.command_values(t))
+        self._finish(t, control, F, a, cmd)
 
     def after_step(self, model, state) -> None:
         """Push the fiber lengths of the accepted state (t, l (n_fibers,)) into the buffer."""
