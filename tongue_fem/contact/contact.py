@@ -133,6 +133,7 @@ class _PairState:
         self.anchor = np.zeros((k, 3))    # [m]
         self.anchored = np.zeros(k, bool)
         self.vn_prev = np.zeros(k)
+        self.quiet = np.zeros(k)          # [s] time the node has been quasi-static (gate)
         self.t_prev = None
         self.cache_x = None
         self.cache_q = None
@@ -435,7 +436,10 @@ class Contact:
                     w2 = np.where(m > 0, k / np.where(m > 0, m, 1.0), np.inf)
                     an = (vn - st.vn_prev) / dtt
                     amp = np.sqrt(vn ** 2 / w2 + an ** 2 / w2 ** 2)
-                    cand &= amp < self.gate * pair.ftoln
+                    calm = on & (amp < self.gate * pair.ftoln)
+                    st.quiet = np.where(calm, st.quiet + dtt, 0.0)
+                    # calm for a whole contact period 2 pi / w since the last change
+                    cand &= st.quiet >= 2.0 * np.pi / np.sqrt(w2)
                 else:
                     cand[:] = False
             elif mode != "always":
@@ -445,6 +449,7 @@ class Contact:
                 p_new = np.maximum(0.0, lam_new + k[cand] * pen[cand])
                 st.update_energy += float(np.sum((p_new ** 2 - p[cand] ** 2) / (2.0 * k[cand])))
                 st.lam[cand] = lam_new
+                st.quiet[cand] = 0.0
                 st.n_updates += int(cand.sum())
                 total += int(cand.sum())
                 p = p.copy()
