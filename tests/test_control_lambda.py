@@ -101,8 +101,13 @@ def test_activation_and_tension_closed_form_with_delay():
     s = stiffening_factor(a_m, ctl.s_max)
     np.testing.assert_allclose(ctrl.element_scale, [s[0], s[0], max(s[0], s[1]), s[1], s[2], 1.0])
     assert ctl.s_max == pytest.approx(110e3 / (6 * 1037.0))
-    h = ctl.history()
-    assert h["muscle_force"].shape == (len(h["time"]), 3)
+    h = ctl.recorded()
+    assert h["muscle_force"].shape == (len(h["time"]), 3) and len(h["time"]) == 60
+    np.testing.assert_allclose(h["muscle_force"][-1], F)
+    fr = ctl.history()                       # this frame's values
+    np.testing.assert_allclose(fr["muscle_force"], F)
+    np.testing.assert_allclose(fr["muscle_activation"], a_m)
+    np.testing.assert_allclose(fr["muscle_lambda_fraction"], [0.95, 0.95, 0.9])
     assert set(ctl.summary()["max_muscle_force_N"]) == {"GGP_L", "GGP_R", "MH"}
 
 

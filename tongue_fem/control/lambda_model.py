@@ -160,16 +160,17 @@ class _MuscleController:
             self._rec_a.append(a.copy())
             self._rec_cmd.append(cmd.copy())
 
-    def frame(self) -> dict:
-        """Current per-muscle values (a snapshot for a runner recording its own frames)."""
+    def history(self) -> dict:
+        """This frame's per-muscle values (the runner calls it at every output frame):
+        ``muscle_force`` (n_muscles,) [N] (sum of fiber tensions), ``muscle_activation``
+        (n_muscles,) in [0, 1], ``muscle_<command>`` (n_muscles,) (lambda fraction or excitation),
+        all from the last ``update``, in ``muscle_names`` order."""
         return {"muscle_force": self._last_force.copy(), "muscle_activation": self._last_activation.copy(),
                 f"muscle_{self._what}": self._last_cmd.copy()}
 
-    def history(self) -> dict:
-        """Recorded values every ``record_interval`` [s] of update calls: ``time`` (n,) [s],
-        ``muscle_force`` (n, n_muscles) [N], ``muscle_activation`` (n, n_muscles) in [0, 1],
-        ``muscle_<command>`` (n, n_muscles) (the lambda fraction or the excitation). Columns
-        follow ``muscle_names``."""
+    def recorded(self) -> dict:
+        """The controller's own record, sampled every ``record_interval`` [s] of update calls:
+        ``time`` (n,) [s], ``muscle_force``, ``muscle_activation``, ``muscle_<command>`` (n, n_muscles)."""
         n = len(self._rec_t)
         shape = (n, self.n_muscles)
         return {"time": np.asarray(self._rec_t, float),
