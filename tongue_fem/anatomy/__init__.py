@@ -5,7 +5,10 @@
 """
 from .model import (BUNDLE_NAMES, MUSCLE_GROUPS, PAIR_NAMES, PAPER_RHO, Anatomy, AnatomyError, Muscle, SpringSet,
                     TargetSurface)
+from .builtin import builtin_tongue
 from .icp import load_icp
+from .io import read_anatomy, save_anatomy
+from .loader import load_anatomy
 
 __all__ = ["BUNDLE_NAMES", "MUSCLE_GROUPS", "PAIR_NAMES", "PAPER_RHO", "Anatomy", "AnatomyError", "Muscle",
-           "SpringSet", "TargetSurface", "load_icp"]
+           "SpringSet", "TargetSurface", "builtin_tongue", "load_anatomy", "load_icp", "read_anatomy", "save_anatomy"]
