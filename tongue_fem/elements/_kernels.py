@@ -98,6 +98,27 @@ def _scatter_Ke(emap, base, stride, e, Ke, data):
                     data[o + r * st + c] += Ke[3 * a + r, 3 * b + c]
 
 
+@njit(cache=True)
+def _gather(x, conn, e, xe):
+    """xe[a] = x[conn[e, a]]."""
+    for a in range(conn.shape[1]):
+        n = conn[e, a]
+        xe[a, 0] = x[n, 0]
+        xe[a, 1] = x[n, 1]
+        xe[a, 2] = x[n, 2]
+
+
+@njit(cache=True)
+def _grad_local(xe, dNq, F):
+    """F_ij = sum_a xe_ai dN_a/dX_j from gathered element coordinates."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for a in range(dNq.shape[0]):
+                acc += xe[a, i] * dNq[a, j]
+            F[i, j] = acc
+
+
 # ----------------------------------------------------------------------------- health
 @njit(cache=True)
 def _min_jacobians(x, conn, dN, out):
@@ -118,18 +139,33 @@ def _min_jacobians(x, conn, dN, out):
 @njit(cache=True)
 def _forces_standard(x, conn, dN, w0, prm, scale, f):
     """Gauss-point quadrature of the full law: W = sum_e s_e sum_q w0_q W(F_q); f -= dW/dx."""
+    k = conn.shape[1]
     F = np.empty((3, 3))
     P = np.empty((3, 3))
     Cf = np.empty((3, 3))
+    xe = np.empty((k, 3))
+    fe = np.empty((k, 3))
     Wt = 0.0
     for e in range(conn.shape[0]):
         s = scale[e]
+        _gather(x, conn, e, xe)
+        fe[:, :] = 0.0
         for q in range(dN.shape[1]):
-            _grad(x, conn, e, dN[e, q], F)
+            dNq = dN[e, q]
+            _grad_local(xe, dNq, F)
             W = _yeoh_pk1(F, prm, True, P, Cf)
-            c = s * w0[e, q]
-            Wt += c * W
-            _scatter_stress(conn, e, dN[e, q], P, c, f)
+            w = w0[e, q]
+            Wt += s * w * W
+            for a in range(k):
+                d0 = dNq[a, 0] * w
+                d1 = dNq[a, 1] * w
+                d2 = dNq[a, 2] * w
+                for i in range(3):
+                    fe[a, i] += P[i, 0] * d0 + P[i, 1] * d1 + P[i, 2] * d2
+        for a in range(k):
+            n = conn[e, a]
+            for i in range(3):
+                f[n, i] -= s * fe[a, i]
     return Wt
 
 
@@ -166,37 +202,39 @@ def _forces_fbar(x, conn, dN, w0, V0, prm, scale, f):
     P = np.empty((3, 3))
     Cf = np.empty((3, 3))
     G = np.empty((8, 3))  # sum_q w0_q cof(F_q) dN_aq = dv/dx_a
+    fe = np.empty((8, 3))
+    xe = np.empty((8, 3))
     K = prm[4]
     Wt = 0.0
     for e in range(conn.shape[0]):
         s = scale[e]
+        _gather(x, conn, e, xe)
         G[:, :] = 0.0
+        fe[:, :] = 0.0
         v = 0.0
         Wi = 0.0
         for q in range(8):
             dNq = dN[e, q]
-            _grad(x, conn, e, dNq, F)
+            _grad_local(xe, dNq, F)
             Wq = _yeoh_pk1(F, prm, False, P, Cf)
             J = F[0, 0] * Cf[0, 0] + F[0, 1] * Cf[0, 1] + F[0, 2] * Cf[0, 2]
             w = w0[e, q]
             v += w * J
             Wi += w * Wq
-            c = s * w
             for a in range(8):
-                n = conn[e, a]
-                d0 = dNq[a, 0]
-                d1 = dNq[a, 1]
-                d2 = dNq[a, 2]
+                d0 = dNq[a, 0] * w
+                d1 = dNq[a, 1] * w
+                d2 = dNq[a, 2] * w
                 for i in range(3):
-                    f[n, i] -= c * (P[i, 0] * d0 + P[i, 1] * d1 + P[i, 2] * d2)
-                    G[a, i] += w * (Cf[i, 0] * d0 + Cf[i, 1] * d1 + Cf[i, 2] * d2)
+                    fe[a, i] += P[i, 0] * d0 + P[i, 1] * d1 + P[i, 2] * d2
+                    G[a, i] += Cf[i, 0] * d0 + Cf[i, 1] * d1 + Cf[i, 2] * d2
         Jm = v / V0[e]
         Wt += s * (Wi + V0[e] * 0.5 * K * (Jm - 1.0) * (Jm - 1.0))
-        p = s * K * (Jm - 1.0)  # s U'(Jm); d Jm / dx_a = G_a / V0, times V0
+        p = K * (Jm - 1.0)  # U'(Jm); d Jm / dx_a = G_a / V0, times V0
         for a in range(8):
             n = conn[e, a]
             for i in range(3):
-                f[n, i] -= p * G[a, i]
+                f[n, i] -= s * (fe[a, i] + p * G[a, i])
     return Wt
 
 
