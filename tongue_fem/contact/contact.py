@@ -17,9 +17,9 @@ Penalty stiffness (ANSYS FKN logic)
 -----------------------------------
 k_i = FKN x A_i x mean_e(s_e E_e / h_e)  [N/m]
 
-with A_i the node's tributary area on the body's boundary (a quarter of each boundary quad, a third
-of each boundary triangle touching it, from ``model.mesh.boundary_faces()``; nodes not on it use
-mean_e V_e / (4 h_e)), and, over the elements e that contain the node, E_e the small-strain Young
+with A_i the node's tributary area on the pair's contact surface (a quarter of each boundary quad, a
+third of each boundary triangle of ``model.mesh.boundary_faces()`` whose nodes all belong to the
+pair; nodes with no such face use mean_e V_e / (4 h_e)), and, over the elements e that contain the node, E_e the small-strain Young
 modulus of the element's material (``material.young_modulus_small_strain``, or 9 K mu / (3 K + mu)),
 s_e the control's ``element_scale`` (activation stiffening; ``follow_activation=True``) and
 h_e = ``block.char_length`` the element's thickness. For a cube of edge h this is FKN E h, ANSYS's
@@ -222,7 +222,6 @@ class Contact:
             return
         data = []
         blocks = getattr(model, "blocks", None) or []
-        area_all = None
         for pair in self.pairs:
             if pair.stiffness is not None:
                 data.append(None)
@@ -230,9 +229,8 @@ class Contact:
             if not blocks:
                 raise ValueError(f"contact pair {pair.name!r}: no element blocks to derive the penalty from; "
                                  f"give ContactPair(stiffness=...)")
-            if area_all is None:
-                area_all = self._node_areas(model)
             nodes = pair.nodes
+            area_all = self._node_areas(model, nodes)
             nmax = max(int(nodes.max()) + 1, max(int(b.conn.max()) + 1 for b in blocks if len(b.conn)))
             local = np.full(nmax, -1, np.int64)
             local[nodes] = np.arange(len(nodes))
@@ -265,14 +263,19 @@ class Contact:
         self._stiff_data = data
         self._stiff_model = model
 
-    @staticmethod
-    def _node_areas(model):
+    def _node_areas(self, model, nodes):
+        """(n_nodes,) tributary areas [m^2] from the boundary faces whose nodes all belong to ``nodes``."""
         mesh = getattr(model, "mesh", None)
         if mesh is None or not hasattr(mesh, "boundary_faces"):
             return None
+        if getattr(self, "_bfaces_model", None) is not model:
+            self._bfaces = mesh.boundary_faces()
+            self._bfaces_model = model
         X = np.asarray(mesh.nodes, float)
         A = np.zeros(len(X))
-        bf = mesh.boundary_faces()
+        member = np.zeros(len(X), bool)
+        member[nodes[nodes < len(X)]] = True
+        bf = {key: f[np.all(member[f], axis=1)] for key, f in self._bfaces.items() if len(f)}
         q = bf.get("quad", np.zeros((0, 4), np.int64))
         if len(q):
             a, b, c, d = (X[q[:, i]] for i in range(4))

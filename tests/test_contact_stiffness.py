@@ -1,0 +1,85 @@
+"""Element-based penalty stiffness (ANSYS FKN logic), activation scaling, stable-step bound."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tongue_fem.contact import Contact, ContactPair, Plane
+from tongue_fem.mesh.generators import box_mesh
+
+
+def fake_model(h=0.002, n=4, E=3000.0):
+    mesh = box_mesh(size=(n * h,) * 3, divisions=(n, n, n))
+    conn = mesh.cells["hex8"]
+    ne = len(conn)
+    block = SimpleNamespace(conn=conn, offset=0, n_elements=ne, material=SimpleNamespace(young_modulus_small_strain=E),
+                            volume0=np.full(ne, h ** 3), char_length=np.full(ne, h))
+    mass = np.zeros(mesh.n_nodes)
+    np.add.at(mass, conn.ravel(), 1000.0 * h ** 3 / 8)
+    return SimpleNamespace(mesh=mesh, blocks=[block], mass=mass), mesh
+
+
+def test_fkn_times_E_h_on_a_cube_grid():
+    h, E = 0.002, 3000.0
+    model, mesh = fake_model(h, E=E)
+    top = mesh.node_sets["z_max"]
+    c = Contact([ContactPair("lid", top, Plane((0, 0, 1.0), (0, 0, -1)), fkn=0.1)])
+    k = c.stiffness(model)["lid"]
+    X = mesh.nodes[top]
+    L = 4 * h
+    on_x = np.isclose(X[:, 0], 0) | np.isclose(X[:, 0], L)
+    on_y = np.isclose(X[:, 1], 0) | np.isclose(X[:, 1], L)
+    inner = ~on_x & ~on_y
+    corner = on_x & on_y
+    edge = on_x ^ on_y
+    # interior node: A = h^2, mean E / h = E / h -> FKN E h; edges half, corners a quarter
+    assert np.allclose(k[inner], 0.1 * E * h)
+    assert np.allclose(k[edge], 0.1 * E * h / 2)
+    assert np.allclose(k[corner], 0.1 * E * h / 4)
+    # activation stiffening scales the underlying modulus
+    ctrl = SimpleNamespace(element_scale=np.full(model.blocks[0].n_elements, 3.0))
+    assert np.allclose(c.stiffness(model, ctrl)["lid"], 3 * k)
+    # stable-step bound sqrt(k / m)
+    om = c.max_frequency(model, None)
+    assert om == pytest.approx(np.sqrt(np.max(k / model.mass[top])))
+    # override
+    c2 = Contact([ContactPair("lid", top, Plane((0, 0, 1.0), (0, 0, -1)), stiffness=7.0)])
+    assert np.all(c2.stiffness(model)["lid"] == 7.0)
+
+
+def test_missing_blocks_or_orphan_node_raise():
+    c = Contact([ContactPair("p", [0, 1], Plane((0, 0, 0), (0, 0, 1)))])
+    with pytest.raises(ValueError, match="stiffness"):
+        c.stiffness(SimpleNamespace(blocks=[], mass=np.ones(2)))
+    model, mesh = fake_model()
+    c = Contact([ContactPair("p", [mesh.n_nodes + 3], Plane((0, 0, 0), (0, 0, 1)))])
+    with pytest.raises(ValueError, match="belongs to no element"):
+        c.stiffness(model)
+    with pytest.raises(ValueError, match="repeat"):
+        ContactPair("p", [1, 1], Plane((0, 0, 0), (0, 0, 1)))
+
+
+def test_with_real_element_block_and_model():
+    eb = pytest.importorskip("tongue_fem.elements")
+    mats = pytest.importorskip("tongue_fem.materials")
+    from tongue_fem.model import Model
+    h = 0.002
+    mesh = box_mesh(size=(4 * h,) * 3, divisions=(4, 4, 4))
+    mat = mats.NeoHookean(shear_modulus=1000.0, bulk_modulus=10000.0)
+    block = eb.ElementBlock(mesh.nodes, mesh.cells["hex8"], "hex8", None, mat, 1000.0)
+    mass = block.lumped_mass(mesh.n_nodes)
+    top = mesh.node_sets["z_max"]
+    c = Contact([ContactPair("lid", top, Plane((0, 0, 4 * h), (0, 0, -1)), fkn=0.1)])
+    model = Model(mesh, [block], mass, np.zeros(mesh.n_nodes, bool), components=[c])
+    E = mat.young_modulus_small_strain
+    k = c.stiffness(model)["lid"]
+    assert np.max(k) == pytest.approx(0.1 * E * h, rel=1e-6)
+    om, src, _ = model.max_frequency(model.passive_control())
+    assert om > c.max_frequency(model, model.passive_control()) > 0
+    # protocol: forces push penetrating nodes out of the plane
+    st = model.initial_state()
+    st.x[top, 2] += 1e-4
+    f = np.zeros_like(st.x)
+    c.add_forces(model, st, model.passive_control(), f)
+    assert np.allclose(f[top, 2], -k * 1e-4)
+    assert c.potential_energy(model, st) == pytest.approx(np.sum(0.5 * k * 1e-8))
