@@ -454,3 +454,28 @@ def test_hourglass_stiffness_formula():
     x = mesh.nodes.copy()
     x[blk.conn[0], 0] += d * G1
     assert blk.strain_energy(x) == pytest.approx(0.5 * blk.khg[0] * (8 * d) ** 2, rel=1e-9)
+
+
+@pytest.mark.parametrize("ct,fm", CASES, ids=IDS)
+def test_energy_conserved_in_free_vibration(ct, fm):
+    """Leapfrog on a free, distorted, pre-strained block: total energy bounded (no hourglass drift)."""
+    mesh = box_mesh(SIZE, (2, 2, 2), ct, distortion=0.3, seed=7)
+    blk = ElementBlock(mesh.nodes, mesh.cells[ct], ct, fm, MAT, 1000.0)
+    m = blk.lumped_mass(mesh.n_nodes)[:, None]
+    rng = np.random.default_rng(3)
+    x = mesh.nodes + 5e-4 * rng.uniform(-1, 1, mesh.nodes.shape)
+    s = 1.0 + rng.random(blk.n_elements)
+    dt = 0.1 * 2.0 / blk.wave_frequency(s).max()
+    f, W = blk.internal_forces(x, s)
+    v = np.zeros_like(x) + 0.5 * dt * f / m
+    E0 = W
+    energies = []
+    for _ in range(1500):
+        x = x + dt * v
+        f, W = blk.internal_forces(x, s)
+        v_half_new = v + dt * f / m
+        vm = 0.5 * (v + v_half_new)  # velocity at the full step
+        energies.append(W + 0.5 * (m * vm ** 2).sum())
+        v = v_half_new
+    energies = np.array(energies)
+    assert np.abs(energies - E0).max() <= 1.5e-2 * E0  # O((omega dt)^2 / 8) ~ 0.5 %
