@@ -122,6 +122,7 @@ def build_model(config, overrides=None) -> Built:
     rigid_bodies = []
     components = []
     fixed = np.zeros(n, bool)
+    fixed_dofs = np.zeros((n, 3), bool)
     if anatomy is not None and len(hyoid_cells):
         from .anatomy.geometry import tet4_volumes
 
@@ -144,7 +145,16 @@ def build_model(config, overrides=None) -> Built:
     # --- fixed and prescribed nodes
     if cfg["fixed"]:
         for i, fx in enumerate(cfg["fixed"]):
-            fixed[select_nodes(fx["nodes"], mesh, src, f"fixed #{i + 1}")] = True
+            idx = select_nodes(fx["nodes"], mesh, src, f"fixed #{i + 1}")
+            comps = fx["components"]
+            bad = [c for c in comps if c not in ("x", "y", "z")] or ([] if comps else ["(none)"])
+            if bad:
+                raise SceneError(f"{src}: [fixed #{i + 1}] components must be a non-empty list of x, y, z; got {comps}")
+            if len(set(comps)) == 3:
+                fixed[idx] = True
+            else:
+                for c in comps:
+                    fixed_dofs[idx, "xyz".index(c)] = True
     elif anatomy is not None:
         fixed[anatomy.fixed_nodes] = True
     prescribed = []
@@ -177,7 +187,7 @@ def build_model(config, overrides=None) -> Built:
     model = Model(mesh=mesh, blocks=blocks, mass=mass, fixed=fixed, components=components,
                   rigid_bodies=rigid_bodies, damping=RayleighDamping(cfg["damping"]["alpha"], cfg["damping"]["beta"],
                                                                      cfg["damping"]["beta_treatment"]),
-                  added_mass=added, prescribed=prescribed)
+                  added_mass=added, prescribed=prescribed, fixed_dofs=fixed_dofs | fixed[:, None])
     for c in components:
         if isinstance(c, Gravity):
             model.gravity = c.g
@@ -192,7 +202,16 @@ def build_model(config, overrides=None) -> Built:
     if cfg.has("contact"):
         model.components.append(_build_contact(cfg, model, anatomy))
 
-    integrator = make_integrator(cfg, model)
+    K0 = None
+    if cfg["damping"]["beta"] > 0 or cfg["time"]["integrator"] == "central_difference":
+        from .integrators import stiffness_matrix
+
+        st0 = model.initial_state()
+        K_el = stiffness_matrix(model, st0, model.passive_control(), components=False)
+        model.calibrate_frequency(K_el)
+        if cfg["damping"]["beta"] > 0:
+            K0 = stiffness_matrix(model, st0, model.passive_control())
+    integrator = make_integrator(cfg, model, K0)
     t = cfg["time"]
     settings = {
         "duration": cfg["scene"]["duration"],
@@ -207,12 +226,12 @@ def build_model(config, overrides=None) -> Built:
     return Built(cfg, model, integrator, anatomy, settings, tongue_set)
 
 
-def make_integrator(cfg, model):
+def make_integrator(cfg, model, K0=None):
     name = cfg["time"]["integrator"]
     if name == "central_difference":
         from .integrators import CentralDifference
 
-        return CentralDifference(model, cfg["damping"]["beta_treatment"])
+        return CentralDifference(model, cfg["damping"]["beta_treatment"], K0=K0)
     try:
         from .integrators import implicit
     except ImportError as exc:
@@ -247,19 +266,18 @@ def _build_muscles(cfg, model, anatomy, material):
         commands = {k: float(v) for k, v in mu["lambda"].items()}
         for k, pts in mu["schedule"].items():
             commands[k] = Schedule([tuple(p) for p in pts])
+        s_max = cfg["material"]["max_young_modulus"] / material.young_modulus_small_strain
         ctrl = LambdaController(muscles, fibers, c=mu["c"], mu=mu["mu"], delay=mu["delay"],
                                 force_velocity=mu["force_velocity"], commands=commands,
-                                rho_override=dict(mu["rho"]) or None,
-                                stiffening=mu["stiffening"],
-                                max_young_modulus=cfg["material"]["max_young_modulus"],
-                                passive_young_modulus=material.young_modulus_small_strain)
+                                rho_override=dict(mu["rho"]) or None, s_max=s_max,
+                                c10=cfg["material"]["c10"], stiffening=mu["stiffening"])
     else:
         from .control import ActivationController
 
+        s_max = cfg["material"]["max_young_modulus"] / material.young_modulus_small_strain
         ctrl = ActivationController(muscles, fibers, excitations=dict(mu["excitation"]),
-                                    max_force=dict(mu["max_force"]) or None, stiffening=mu["stiffening"],
-                                    max_young_modulus=cfg["material"]["max_young_modulus"],
-                                    passive_young_modulus=material.young_modulus_small_strain)
+                                    max_force=dict(mu["max_force"]) or None, s_max=s_max,
+                                    c10=cfg["material"]["c10"], stiffening=mu["stiffening"])
     model.controller = ctrl
 
 

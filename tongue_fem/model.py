@@ -130,6 +130,10 @@ class Model:
     added_mass : float [kg], mass added by selective mass scaling
     n_fibers : int, number of macro-fibers (length of Control.fiber_tension)
     prescribed : list of PrescribedMotion (their nodes are also in ``fixed``)
+    frequency_factor : float >= 1, calibration of the element-wise bound 2 c_d / L against the true
+        highest frequency of the assembled reference system (see :meth:`calibrate_frequency`)
+    fixed_dofs : (n_nodes, 3) bool or None, per-component constraints (symmetry planes, rollers);
+        a node with all three fixed is in ``fixed``; None means ``fixed`` alone
     """
 
     mesh: Mesh
@@ -145,7 +149,17 @@ class Model:
     added_mass: float = 0.0
     n_fibers: int = 0
     prescribed: list = field(default_factory=list)
+    fixed_dofs: np.ndarray | None = None
+    frequency_factor: float = 1.0
     info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.fixed = np.asarray(self.fixed, bool)
+        if self.fixed_dofs is None:
+            self.fixed_dofs = np.repeat(self.fixed[:, None], 3, axis=1)
+        else:
+            self.fixed_dofs = np.asarray(self.fixed_dofs, bool) | self.fixed[:, None]
+            self.fixed = self.fixed_dofs.all(1)
 
     # --------------------------------------------------------------- sizes
     @property
@@ -227,7 +241,7 @@ class Model:
             active = ~np.all(skip[b.conn], axis=1)
             if not np.any(active):
                 continue
-            om = np.where(active, om, 0.0)
+            om = np.where(active, om, 0.0) * self.frequency_factor
             i = int(np.argmax(om))
             if om[i] > best:
                 best, src, idx = float(om[i]), "element", b.offset + i
@@ -241,6 +255,48 @@ class Model:
                     src = c.name
                 best = tot
         return best, src, idx
+
+    def calibrate_frequency(self, K0=None) -> float:
+        """Calibrate the element-wise frequency bound against the assembled system.
+
+        2 c_d / L (L the smallest element height) is exact for a 1D lumped-mass element but
+        underestimates the highest frequency of 3D hex8/tet4 elements (by up to ~1.54 for a cube
+        whose volumetric and shear modes combine). The largest eigenvalue of M^-1/2 K0 M^-1/2 on
+        the free degrees of freedom (Lanczos, a few ms to a second) gives the true w_max at the
+        reference state; ``frequency_factor`` = max(1, w_true / w_bound) then scales every element
+        bound, so activation stiffening and mass scaling still act element by element.
+        Returns the factor. ``K0`` is the reference stiffness (3n, 3n), assembled when not given.
+        """
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
+        from .integrators.common import stiffness_matrix
+
+        ctrl = self.passive_control()
+        if K0 is None:
+            K0 = stiffness_matrix(self, self.initial_state(), ctrl, components=False)
+        free = ~(np.asarray(self.fixed_dofs, bool) | self.rigid_mask()[:, None]).reshape(-1)
+        m3 = np.repeat(self.mass, 3)
+        free &= m3 > 0
+        idx = np.flatnonzero(free)
+        if len(idx) < 2:
+            return self.frequency_factor
+        Dm = sp.diags(1.0 / np.sqrt(m3[idx]))
+        A = (Dm @ sp.csr_matrix(K0)[idx][:, idx] @ Dm).tocsr()
+        self.frequency_factor = 1.0
+        w_bound, _, _ = self.max_frequency(ctrl)
+        try:
+            if len(idx) < 200:
+                lam = float(np.linalg.eigvalsh(A.toarray())[-1])
+            else:
+                lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-4, return_eigenvectors=False, ncv=min(len(idx), 40))[0])
+        except Exception:  # no convergence: keep the conservative textbook bound x sqrt(3)
+            lam = (np.sqrt(3.0) * w_bound) ** 2
+        # components (springs) are added in quadrature in max_frequency; calibrate elements only
+        w_el = max((float((b.wave_frequency(np.ones(b.n_elements), self.mass_density_scale(b))).max())
+                    for b in self.blocks), default=0.0)
+        self.frequency_factor = max(1.0, np.sqrt(max(lam, 0.0)) / w_el) if w_el > 0 else 1.0
+        return self.frequency_factor
 
     def mass_density_scale(self, block) -> np.ndarray:
         """(ne,) factor by which the block's density is raised by mass scaling (1 when none)."""

@@ -72,7 +72,7 @@ SECTIONS: dict = {
         Key("safety", "float", 0.9, "", "fraction of the stable step used by dt = \"auto\"", gt=0.0, max=1.0),
         Key("allow_unstable", "bool", False, doc="accept a dt above the stability limit"),
         Key("quality", "str", None, doc="preset: preview | paper | converged (see README)", choices=("preview", "paper", "converged")),
-        Key("check_every", "int", 1, "", "steps between J <= 0 / energy checks", min=1),
+        Key("check_every", "int", 10, "", "steps between J <= 0 / energy-growth checks (non-finite values: every step)", min=1),
         Key("reestimate_every", "int", 50, "", "steps between stable-step re-estimates (0: never)", min=0),
         Key("mass_scaling_dt", "float", None, "s", "selective mass scaling: raise each element's step to this target", gt=0.0),
         Key("tolerance", "float", 1e-6, "", "implicit: Newton tolerance on the relative residual", gt=0.0),
@@ -113,7 +113,8 @@ SECTIONS: dict = {
 }
 
 LIST_SECTIONS = {
-    "fixed": [Key("nodes", "selector", None, "", "node-set name, selector (\"x <= 0.0\", \"z > 0.01 and y < 0\") or list of them", required=True)],
+    "fixed": [Key("nodes", "selector", None, "", "node-set name, selector (\"x <= 0.0\", \"z > 0.01 and y < 0\") or list of them", required=True),
+              Key("components", "strs", ["x", "y", "z"], "", "fixed displacement components (e.g. [\"y\"] for a symmetry plane y = const)")],
     "prescribed": [
         Key("nodes", "selector", None, "", "nodes to drive", required=True),
         Key("displacement", "vec3", None, "m", "final displacement", required=True),

@@ -70,6 +70,7 @@ class CentralDifference:
         self._f = np.zeros((model.n_nodes, 3))
         self._fnc = np.zeros((model.n_nodes, 3))
         self.energy_n = {}
+        self._pending = None  # (v(n), dt, v(n+1/2)) of the previous step, whose dissipation needs C v(n+1/2)
         self.strain_energy = 0.0
         self._mass3 = np.repeat(model.mass, 3)
 
@@ -97,7 +98,9 @@ class CentralDifference:
             self._solve = lambda r, dinv=dinv: dinv * r
         else:
             try:
-                lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
+                # symmetric mode with minimum degree on A^T + A: least fill for this SPD operator
+                lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                               options=dict(SymmetricMode=True))
             except RuntimeError as exc:
                 raise SimulationError(f"the damping operator is singular ({exc}); is a node without mass left free?",
                                       status="error") from exc
@@ -182,9 +185,16 @@ class CentralDifference:
 
         # energy bookkeeping: damping dissipation with the averaged velocity; work of the
         # non-conservative components (fibers, contact multipliers) and of prescribed nodes
+        # implicit: the damping force is C v(n) with v(n) = (v(n-1/2) + v(n+1/2)) / 2, so the power
+        # is v(n) . C v(n) = v(n) . (Cv(n-1/2) + Cv(n+1/2)) / 2. C v(n+1/2) is the next step's Cv:
+        # the dissipation of a step is completed at the next one (one sparse product per step).
         va = 0.5 * (v + v_new)
         if self.treatment == "implicit":
-            diss = dt * float(np.sum(va * self.damping_force(va)))
+            diss = dt * 0.5 * float(np.sum(va * Cv))
+            if self._pending is not None and self._pending[2] is v:  # continuing the previous step
+                pva, pdt, _ = self._pending
+                diss += pdt * 0.5 * float(np.sum(pva * Cv))
+            self._pending = (va, dt, v_new)
         else:
             diss = dt * float(np.sum(va * Cv))
         dx = x_new - x

@@ -53,8 +53,10 @@ class DofMap:
         if np.any(rigid & model.fixed):
             bad = int(np.flatnonzero(rigid & model.fixed)[0])
             raise ValueError(f"node {bad} is both fixed and part of a rigid region")
+        fd = np.asarray(model.fixed_dofs, bool) | model.fixed[:, None]
         self.free_nodes = np.flatnonzero(~(rigid | model.fixed))
-        self.free_dofs = (3 * self.free_nodes[:, None] + np.arange(3)).ravel()
+        free = ~fd & ~rigid[:, None]
+        self.free_dofs = np.flatnonzero(free.reshape(-1))
         self.n_free = len(self.free_dofs)
         self.rigid_bodies = model.rigid_bodies
         self.n_gen = self.n_free + 6 * len(model.rigid_bodies)
