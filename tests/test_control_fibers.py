@@ -132,3 +132,30 @@ def test_bad_inputs():
     mus[0].fibers = [np.array([3])]
     with pytest.raises(ValueError, match="fiber 0"):
         MuscleFibers(mus, X)
+
+
+def test_rate_damping_bound_single_fiber():
+    """Fixed node 0, mass m on node 1: the f_v damper b gives lambda = b / m (unfiltered)."""
+    X = np.array([[0.0, 0, 0], [0.03, 0.01, 0.0], [0.05, 0.0, 0.0]])
+    mus = [types.SimpleNamespace(name="A", group="A", side="", cells=np.zeros(0, np.int64),
+                                 fibers=[np.array([0, 1])], rest_lengths=None, weights=None, rho=1.0)]
+    fib = MuscleFibers(mus, X)
+    m = 0.02
+    free = np.array([False, True, True])
+    model = types.SimpleNamespace(mass=np.array([0.0, m, m]), X=X, free_mask=lambda: free)
+    T = 0.4
+    ctl = Control(np.ones(0), np.array([T]), np.zeros(1), np.zeros(0))
+    geo2 = 2 * T / np.linalg.norm(X[1]) / m
+    assert fib.max_frequency(model, ctl) == pytest.approx(np.sqrt(geo2), rel=1e-12)
+    b = 3.0
+    fib.rate_gain[:] = b
+    assert fib.max_frequency(model, ctl) == pytest.approx(np.sqrt(geo2 + (b / m) ** 2), rel=1e-12)
+    fib.rate_time_constant = 2e-3        # filtered: oscillatory mode sqrt(lambda / tau)
+    assert fib.max_frequency(model, ctl) == pytest.approx(np.sqrt(geo2 + (b / m) / 2e-3), rel=1e-12)
+    # a 3-node chain bent at node 1: |dl/dx_1|^2 = |n01 - n12|^2 counts, node 2 too
+    mus[0].fibers = [np.array([0, 1, 2])]
+    fib = MuscleFibers(mus, X)
+    fib.rate_gain[:] = b
+    n01 = X[1] / np.linalg.norm(X[1]); n12 = (X[2] - X[1]) / np.linalg.norm(X[2] - X[1])
+    lam = b * (np.sum((n01 - n12) ** 2) / m + 1.0 / m)
+    assert fib.max_frequency(model, Control(np.ones(0), np.zeros(1), np.zeros(1), np.zeros(0))) == pytest.approx(lam, rel=1e-12)

@@ -196,3 +196,25 @@ def test_stiffening_factor():
     assert stiffening_factor(0.5, 10.0) == 5.5
     assert stiffening_factor(2.0, 10.0) == 10.0
     assert max_stiffening_factor(1037.0) == pytest.approx(17.68, abs=0.01)
+
+
+def test_force_velocity_rate_filter_and_rate_gain():
+    X, mus = straight_muscles()
+    fib = MuscleFibers(mus, X)
+    tau = 2e-3
+    ctl = LambdaController(mus, fib, commands={"GGP": 0.9, "MH": 0.9}, delay=0.0, fv_time_constant=tau)
+    model, ctrl, st = model_for(X), Control.passive(6, fib.n_fibers, 3), State.at_rest(X)
+    x0 = X[:, 0].min()
+    lr = fib.rest_lengths
+    ctl.update(model, st, ctrl)                      # at rest: filtered rate 0
+    st.v = np.zeros_like(X); st.v[:, 0] = (X[:, 0] - x0) * 0.5   # a step in the rate: 0.5 l_r / s
+    for k in range(1, 6):
+        st.t = k * 1e-3
+        ctl.update(model, st, ctrl)
+        np.testing.assert_allclose(ctl._rate_f, 0.5 * lr * (1 - np.exp(-st.t / tau)), rtol=1e-12)
+    A = ctrl.fiber_activation
+    M = ctl.rho_fiber * np.expm1(40.0 * A)
+    np.testing.assert_allclose(ctrl.fiber_tension, M * force_velocity(ctl._rate_f, lr), rtol=1e-12)
+    from tongue_fem.control import LABOISSIERE_1996
+    np.testing.assert_allclose(fib.rate_gain, M * LABOISSIERE_1996.derivative(ctl._rate_f, lr), rtol=1e-12)
+    assert fib.rate_time_constant == tau

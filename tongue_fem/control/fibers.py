@@ -95,6 +95,52 @@ def _node_geometric_stiffness(seg, seg_fiber, tension, seg_len, out):
         out[seg[s, 1]] += k
 
 
+@njit(cache=True)
+def _rate_damping_bound(x, seg, seg_fiber, gain, inv_mass, n_fibers, g, lam_f, out):
+    """Per node: sum over its fibers of lambda_f = b_f sum_j |dl_f/dx_j|^2 / m_j [1/s].
+
+    g (n_nodes, 3) is scratch (kept zero between calls); lam_f (n_fibers,) scratch."""
+    lam_f[:] = 0.0
+    out[:] = 0.0
+    s0 = 0
+    nseg = seg.shape[0]
+    while s0 < nseg:
+        fib = seg_fiber[s0]
+        s1 = s0
+        while s1 < nseg and seg_fiber[s1] == fib:
+            s1 += 1
+        if gain[fib] > 0.0:
+            for s in range(s0, s1):           # gradient of the chain length, node by node
+                a = seg[s, 0]
+                b = seg[s, 1]
+                d0 = x[b, 0] - x[a, 0]
+                d1 = x[b, 1] - x[a, 1]
+                d2 = x[b, 2] - x[a, 2]
+                L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                if L > 0.0:
+                    g[a, 0] -= d0 / L
+                    g[a, 1] -= d1 / L
+                    g[a, 2] -= d2 / L
+                    g[b, 0] += d0 / L
+                    g[b, 1] += d1 / L
+                    g[b, 2] += d2 / L
+            acc = 0.0
+            for s in range(s0, s1):
+                for e in range(2):
+                    j = seg[s, e]
+                    gg = g[j, 0] * g[j, 0] + g[j, 1] * g[j, 1] + g[j, 2] * g[j, 2]
+                    acc += gg * inv_mass[j]
+                    g[j, 0] = 0.0                 # count each node once, and clean the scratch
+                    g[j, 1] = 0.0
+                    g[j, 2] = 0.0
+            lam_f[fib] = gain[fib] * acc
+            for s in range(s0, s1):
+                out[seg[s, 0]] += lam_f[fib]
+                if s == s1 - 1:
+                    out[seg[s, 1]] += lam_f[fib]
+        s0 = s1
+
+
 # --------------------------------------------------------------------------- component
 class MuscleFibers:
     """Force component applying ``control.fiber_tension`` along every macro-fiber's node chain.
@@ -180,6 +226,10 @@ class MuscleFibers:
                 counts = np.bincount(self.seg_fiber, minlength=self.n_fibers)
                 self._seg_len[:] = (self.rest_lengths / counts)[self.seg_fiber]
         self._node_k = None
+        # rate dependence of the tension, set by the controller (force-velocity factor):
+        # dT_i/d(dl_i/dt) [N s/m] and the time constant [s] of the rate filter it goes through
+        self.rate_gain = np.zeros(self.n_fibers)
+        self.rate_time_constant = 0.0
 
     # ------------------------------------------------------------- geometry
     def fiber_lengths(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -210,34 +260,68 @@ class MuscleFibers:
         if T.shape != (self.n_fibers,):
             raise ValueError(f"control.fiber_tension has shape {T.shape}, expected ({self.n_fibers},)")
         _fiber_forces(state.x, self.seg, self.seg_fiber, T, f, self._seg_len)
+        self._x_last = state.x
 
     def potential_energy(self, model, state) -> float:
         """0: the fiber tension is an active, non-conservative load (its work is external work)."""
         return 0.0
 
     def max_frequency(self, model, control) -> float:
-        """Bound [rad/s] of the frequency the tension's geometric stiffness adds on its nodes.
+        """Bound [rad/s] of what the fibers add to the highest frequency of an explicit step.
 
-        omega^2 <= max_i (sum over segments at node i of 2 T / l_seg) / m_i (Gershgorin on the
-        geometric stiffness), over the deformable nodes (fixed and rigid-region nodes are skipped);
-        segment lengths are those of the last force evaluation (reference lengths before it). Small
-        next to the element bound: T / l ~ 1 N / 5 mm = 200 N/m.
+        Two parts, combined in quadrature:
+
+        * the tension's geometric stiffness: omega^2 <= max_i (sum over segments at node i of
+          2 T / l_seg) / m_i (Gershgorin); small next to the elements (T / l ~ 1 N / 5 mm);
+        * the tension's dependence on the current rate dl/dt (force-velocity factor), an
+          explicitly integrated damper b_i = dT_i/d(dl_i/dt) (``rate_gain``, set by the controller)
+          along each fiber: with lambda = max over nodes of the sum over its fibers of
+          b_f sum_j |dl_f/dx_j|^2 / m_j [1/s], an unfiltered damper needs dt <= 2 / lambda; seen
+          through a first-order filter of time constant tau (``rate_time_constant``) the mode
+          s^2 + s / tau + lambda / tau = 0 gives |s| = sqrt(lambda / tau) (oscillatory, 4 lambda tau > 1)
+          or (1 - sqrt(1 - 4 lambda tau)) / (2 tau). On light nodes this, not the geometric part,
+          is what the fibers add.
+
+        Only deformable nodes count (fixed and rigid-region nodes skipped); segment lengths of the
+        last force evaluation (reference lengths before it).
         """
         if self.n_segments == 0:
             return 0.0
         T = np.ascontiguousarray(control.fiber_tension, dtype=np.float64)
-        if T.size != self.n_fibers or not np.any(T > 0):
+        if T.size != self.n_fibers:
             return 0.0
         n = len(model.mass)
-        if self._node_k is None or len(self._node_k) != n:
-            self._node_k = np.zeros(n)
-        _node_geometric_stiffness(self.seg, self.seg_fiber, T, self._seg_len, self._node_k)
         free = model.free_mask() if hasattr(model, "free_mask") else np.ones(n, bool)
-        m = np.asarray(model.mass)
-        ok = free & (m > 0) & (self._node_k > 0)
-        if not np.any(ok):
-            return 0.0
-        return float(np.sqrt(np.max(self._node_k[ok] / m[ok])))
+        m = np.asarray(model.mass, dtype=np.float64)
+        ok = free & (m > 0)
+        om2 = 0.0
+        if np.any(T > 0):
+            if self._node_k is None or len(self._node_k) != n:
+                self._node_k = np.zeros(n)
+            _node_geometric_stiffness(self.seg, self.seg_fiber, T, self._seg_len, self._node_k)
+            okk = ok & (self._node_k > 0)
+            if np.any(okk):
+                om2 += float(np.max(self._node_k[okk] / m[okk]))
+        if np.any(self.rate_gain > 0):
+            inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+            x = getattr(self, "_x_last", None)
+            if x is None or len(x) != n:
+                x = np.asarray(model.X, dtype=np.float64)
+            lam_node = np.zeros(n)
+            _rate_damping_bound(np.ascontiguousarray(x), self.seg, self.seg_fiber,
+                                np.ascontiguousarray(self.rate_gain, dtype=np.float64), inv_m, self.n_fibers,
+                                np.zeros((n, 3)), np.zeros(self.n_fibers), lam_node)
+            lam = float(lam_node.max())
+            tau = float(self.rate_time_constant)
+            if lam > 0:
+                if tau <= 0:
+                    om = lam
+                elif 4.0 * lam * tau > 1.0:
+                    om = np.sqrt(lam / tau)
+                else:
+                    om = (1.0 - np.sqrt(1.0 - 4.0 * lam * tau)) / (2.0 * tau)
+                om2 += om * om
+        return float(np.sqrt(om2))
 
     def add_tangent(self, model, state, control, rows: list, cols: list, vals: list) -> None:
         """Append the geometric stiffness -df/dx of the fiber pulls as COO triplets.

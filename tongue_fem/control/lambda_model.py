@@ -18,7 +18,11 @@ Lambda model (paper section 3.1, eq. 1-2; DESIGN section 3). Per macro-fiber i o
   lengths are those at t = 0 and the rate 0.
 * f_v: force-velocity factor (Laboissiere et al. 1996, see :mod:`force_velocity`) of the CURRENT
   rate dl/dt(t), from the state's nodal velocities: a mechanical property of the muscle (the GEPPETO
-  code uses the current rate too), not a delayed feedback signal.
+  code uses the current rate too), not a delayed feedback signal. The rate goes through a
+  first-order filter of time constant ``fv_time_constant`` (default 2 ms, 0 = none): the rate
+  dependence is an explicitly integrated damper along the fiber (dT/d(dl/dt) = M f_v' ~ 0.26 M /
+  l_rest), which on the light nodes of a coarse mesh would otherwise limit the explicit step to
+  2 m / b; the bound is reported through ``MuscleFibers.max_frequency`` (``rate_gain``).
 
 Normalised activation of a muscle (drives the activation stiffening): a_m = min(1, F_m / F_ref_m),
 F_m = sum of its fibers' tensions [N], F_ref_m = ``activation_ref`` x rho_m (default 1 x rho_m, the
@@ -217,7 +221,8 @@ class LambdaController(_MuscleController):
     s_max, c10 : stiffening at full activation (s_max None: 110 kPa / (6 c10))
     stiffening : bool, write control.element_scale
     max_tension : float [N] or None, optional cap on each fiber's tension
-    record_interval : float [s], history sampling
+    record_interval : float [s], sampling of ``recorded()``
+    fv_time_constant : float [s], first-order filter of the current rate fed to f_v (0: none)
     """
 
     def __init__(self, muscles, fibers, c: float = 40.0, mu: float = 0.01, delay: float = 0.015,
@@ -225,7 +230,7 @@ class LambdaController(_MuscleController):
                  dt_hint: float = 1e-5, capacity: int | None = None, auto_grow: bool = True,
                  rate_window: float | None = None, activation_ref: float = 1.0, s_max: float | None = None,
                  c10: float = 1037.0, stiffening: bool = True, max_tension: float | None = None,
-                 record_interval: float = 1e-3):
+                 record_interval: float = 1e-3, fv_time_constant: float = 2e-3):
         super().__init__(muscles, fibers, commands, 1.0, s_max, c10, stiffening, record_interval, "lambda_fraction")
         self.c = float(c)
         self.mu = float(mu)
@@ -241,6 +246,12 @@ class LambdaController(_MuscleController):
         else:
             raise ValueError(f"force_velocity must be a bool or a ForceVelocity, got {force_velocity!r}")
         self.rate_window = rate_window
+        self.fv_time_constant = float(fv_time_constant)
+        if self.fv_time_constant < 0:
+            raise ValueError(f"fv_time_constant must be >= 0, got {fv_time_constant}")
+        self._rate_f = np.zeros(fibers.n_fibers)     # filtered current rate [m/s]
+        self._t_rate = None
+        fibers.rate_time_constant = self.fv_time_constant
         self.activation_ref = float(activation_ref)
         self.max_tension = max_tension
         # per-muscle rho, per-fiber rho_i
@@ -317,7 +328,17 @@ class LambdaController(_MuscleController):
         A = self.activation(self.last_lengths_delayed, self.last_rates_delayed, lam)
         rate_now = None
         if self.fv is not None:
-            rate_now = self.fibers.fiber_rates(state.x, state.v, self._rate_now)
+            r = self.fibers.fiber_rates(state.x, state.v, self._rate_now)
+            tau = self.fv_time_constant
+            if self._t_rate is None or tau == 0.0:
+                self._rate_f[:] = r
+            elif t > self._t_rate:
+                self._rate_f += (-np.expm1(-(t - self._t_rate) / tau)) * (r - self._rate_f)
+            self._t_rate = t
+            rate_now = self._rate_f
+            # the rate dependence dT/d(dl/dt) for the fibers' stable-step bound
+            M = self.rho_fiber * np.expm1(self.c * A)
+            self.fibers.rate_gain[:] = M * self.fv.derivative(rate_now, self.fibers.rest_lengths)
         T = self.tension(A, rate_now)
         control.fiber_activation[:] = A
         control.fiber_tension[:] = T
