@@ -101,7 +101,8 @@ def measure_gflops(repeats: int) -> tuple[float, float]:
     return float(vec), float(sca)
 
 
-def timeit(fun, repeats: int, min_time: float = 0.05) -> float:
+def timeit(fun, repeats: int, min_time: float = 0.05) -> tuple[float, float]:
+    """(median, min) seconds per call over ``repeats`` batches (each at least ``min_time`` long)."""
     fun()
     t = time.perf_counter()
     fun()
@@ -113,7 +114,7 @@ def timeit(fun, repeats: int, min_time: float = 0.05) -> float:
         for _ in range(inner):
             fun()
         ts.append((time.perf_counter() - t) / inner)
-    return float(np.median(ts))
+    return float(np.median(ts)), float(np.min(ts))
 
 
 def main(argv=None):
@@ -124,6 +125,7 @@ def main(argv=None):
     repeats = 3 if args.quick else args.repeats
     min_time = 0.01 if args.quick else 0.1
 
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     gf_vec, gf_sca = measure_gflops(repeats)
     mat = Yeoh(1037.0, 486.0, bulk_modulus=10 * 1037.0)
     rng = np.random.default_rng(0)
@@ -138,33 +140,48 @@ def main(argv=None):
             s = 1.0 + rng.random(blk.n_elements)
             f = np.zeros_like(x)
             ne = blk.n_elements
-            t_f = timeit(lambda: blk.add_internal_forces(x, s, f), repeats, min_time)
-            t_k = timeit(lambda: blk.tangent(x, s), max(3, repeats // 2), min_time)
+            t_f, t_f_min = timeit(lambda: blk.add_internal_forces(x, s, f), repeats, min_time)
+            t_k, t_k_min = timeit(lambda: blk.tangent(x, s), max(3, repeats // 2), min_time)
             key = f"{ct}/{fm}"
             rows.append({
                 "cell_type": ct, "formulation": fm, "n_elements": ne, "n_nodes": mesh.n_nodes,
                 "force_ns_per_element": t_f / ne * 1e9,
+                "force_ns_per_element_min": t_f_min / ne * 1e9,
                 "force_floor_ns_per_element": FLOPS_FORCE[key] / gf_vec,
                 "force_flops_per_element": FLOPS_FORCE[key],
                 "force_gflops_achieved": FLOPS_FORCE[key] / (t_f / ne) / 1e9,
                 "tangent_ns_per_element": t_k / ne * 1e9,
+                "tangent_ns_per_element_min": t_k_min / ne * 1e9,
                 "tangent_floor_ns_per_element": FLOPS_TANGENT[key] / gf_vec,
                 "tangent_flops_per_element": FLOPS_TANGENT[key],
                 "tangent_nnz": int(blk.tangent(x, s).nnz),
             })
-    hdr = (f"{'block':16s} {'ne':>5s} {'force ns/el':>12s} {'floor ns':>9s} {'GF/s':>6s} "
-           f"{'tangent ns/el':>14s} {'floor ns':>9s}")
+    # the vector rate again at the end (the machine may be shared: keep the better of the two)
+    gv2, gs2 = measure_gflops(repeats)
+    if gv2 > gf_vec:
+        for r in rows:
+            r["force_floor_ns_per_element"] *= gf_vec / gv2
+            r["tangent_floor_ns_per_element"] *= gf_vec / gv2
+        gf_vec = gv2
+    gf_sca = max(gf_sca, gs2)
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    hdr = (f"{'block':16s} {'ne':>5s} {'force ns/el':>12s} {'(min)':>7s} {'floor ns':>9s} {'GF/s':>6s} "
+           f"{'tangent ns/el':>14s} {'(min)':>7s} {'floor ns':>9s}")
     print(f"CPU: {platform.processor() or platform.machine()}; FMA loop {gf_vec:.2f} GFLOP/s (vector), "
-          f"{gf_sca:.2f} GFLOP/s (scalar chains); 1 thread")
+          f"{gf_sca:.2f} GFLOP/s (scalar chains); 1 thread; load average {load0:.2f} -> {load1:.2f}")
     print(hdr)
     for r in rows:
         print(f"{r['cell_type'] + '/' + r['formulation']:16s} {r['n_elements']:5d} {r['force_ns_per_element']:12.1f} "
+              f"{r['force_ns_per_element_min']:7.1f} "
               f"{r['force_floor_ns_per_element']:9.1f} {r['force_gflops_achieved']:6.2f} "
-              f"{r['tangent_ns_per_element']:14.0f} {r['tangent_floor_ns_per_element']:9.0f}")
+              f"{r['tangent_ns_per_element']:14.0f} {r['tangent_ns_per_element_min']:7.0f} "
+              f"{r['tangent_floor_ns_per_element']:9.0f}")
     out = Path(__file__).resolve().parent / "results" / "bench_kernels.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"gflops_vector_fma": gf_vec, "gflops_scalar_chains": gf_sca,
-                               "repeats": repeats, "python": sys.version.split()[0],
+                               "repeats": repeats, "load_average": [load0, load1],
+                               "note": "median (and min) of repeats; GF/s = counted flops / median time",
+                               "python": sys.version.split()[0],
                                "machine": platform.machine(), "results": rows}, indent=2))
     print(f"wrote {out}")
 

@@ -19,6 +19,9 @@ tet4 formulations
                  node: the tangent has node blocks between every pair of nodes of a node's star.
 
 Every block is its energy: ``add_internal_forces`` adds -dW/dx and returns W, ``tangent`` is d2W/dx2.
+
+Inverted elements (J <= 0) do not produce NaN (J^{-1/3} uses a real cube root): check ``jacobians``.
+The ``anp`` block keeps per-node scratch arrays: one block must not be evaluated from two threads at once.
 """
 from __future__ import annotations
 
@@ -148,7 +151,11 @@ class ElementBlock:
     def wave_frequency(self, scale=None, density_scale=None) -> np.ndarray:
         """(ne,) [rad/s] element frequency bound 2 c_d / L, c_d = sqrt(s (K + 4/3 mu) / (rho ds)).
 
-        Uses the small-strain moduli of the material and the reference char_length L.
+        Uses the small-strain moduli of the material and the reference char_length L. This is the usual
+        element estimate, not a strict bound: a lone free cube (hex8, any formulation) has
+        omega_max = sqrt(3) x this value, a lone tet ~1.35 x; inside meshes the measured ratio
+        omega_max(K, M) / max(wave_frequency) was 0.75-0.83 (hex8, distorted 10x8x9 box, K = 10-100 c10)
+        and 0.53-0.70 (tet4), up to ~1.0 on a small 3x3x3 hex box. Keep a safety factor <= 0.9.
         """
         s = np.ones(self.n_elements) if scale is None else np.asarray(scale, dtype=np.float64)
         ds = self.density_scale if density_scale is None else np.asarray(density_scale, dtype=np.float64)

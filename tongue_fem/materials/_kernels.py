@@ -3,6 +3,9 @@
 The parameter vector ``prm`` is ``Yeoh.params``: [c10, c01, c20, c30, K] (float64, [Pa]).
 Every kernel is generic in the dtype of F (float64 or complex128), so the material tangent
 dP/dF is obtained by the complex-step method from the very same stress code (exact to round-off).
+
+numba's on-disk cache (cache=True) is invalidated only when a function's own file changes: after editing
+this file, delete tongue_fem/elements/__pycache__ too (the element kernels inline these functions).
 """
 from __future__ import annotations
 
