@@ -80,7 +80,7 @@ def test_bundles_and_fibers(icp):
     for mu in icp.muscles:
         inside = set(hexc[mu.cells].ravel()) | sty
         allnodes = set(np.concatenate(mu.fibers))
-        assert len(allnodes - inside) <= 0.1 * len(allnodes), mu.name  # macro-fibers may cross a bundle border
+        assert not allnodes - inside, mu.name
 
 
 @needs_icp
