@@ -61,8 +61,8 @@ def _yeoh_pk1(F, prm, vol, P, Cf):
     I1 = (F[0, 0] * F[0, 0] + F[0, 1] * F[0, 1] + F[0, 2] * F[0, 2] + F[1, 0] * F[1, 0] + F[1, 1] * F[1, 1]
           + F[1, 2] * F[1, 2] + F[2, 0] * F[2, 0] + F[2, 1] * F[2, 1] + F[2, 2] * F[2, 2])
     t = _cbrt(J)
-    Jm23 = 1.0 / (t * t)
     Jinv = 1.0 / J
+    Jm23 = t * Jinv  # J^{-2/3} = J^{1/3} / J (one division)
     I1b = Jm23 * I1
     e = I1b - 3.0
     c10 = prm[0]
