@@ -234,6 +234,8 @@ class Simulation:
             # never exceed what the loads supplied, |V| + |W_ext| (W, D >= 0). A central-difference
             # instability grows it exponentially past that bound.
             supplied = abs(sum(c.potential_energy(m, s) for c in m.components)) + abs(en["work_external"])
+            for p in m.prescribed:  # imposed motion: its kinetic energy is supplied, not grown
+                supplied += 0.5 * float(m.mass[p.nodes].sum()) * float(np.dot(p.velocity(s.t), p.velocity(s.t)))
             ke = en["kinetic"]
             if s.step <= 2:  # the initial state's own energy (initial velocity or deformation)
                 self._initial_energy = max(getattr(self, "_initial_energy", 0.0), ke + en["strain"])
