@@ -134,3 +134,21 @@ def test_auto_dt_default_safety_is_stable_on_thin_beam():
     cfg = load_scene(SCENES / "box_free_vibration.toml", ["time.safety=0.9", "scene.duration=0.03"])
     res = run_scene(cfg, write=False)
     assert res.status == "ok", res.message
+
+
+def test_prescribed_ramp_with_a_tiny_step_is_not_flagged_unstable():
+    """Regression: the energy-growth check counted the kinetic energy of nodes moved by a
+    prescribed ramp as growth (nothing "supplied" yet at the first steps) and stopped a run with
+    dt 1000 x below the limit as "unstable"."""
+    scene = {"scene": {"duration": 2e-4},
+             "mesh": {"source": "builtin:box", "size": [0.02, 0.01, 0.01], "divisions": [2, 1, 1]},
+             "material": {"model": "neo_hookean", "c10": 800.0},
+             "fixed": [{"nodes": "x <= 0.0"}],
+             "prescribed": [{"nodes": "x >= 0.02", "displacement": [0.0, 0.0, -1e-4], "ramp_time": 0.005}],
+             "time": {"dt": 1e-6}}
+    res = run_scene(scene, write=False)
+    assert res.status == "ok", res.message
+    assert res.summary["dt_limit"] > 100 * 1e-6
+    X = res.model.X
+    tip = np.isclose(X[:, 0], 0.02)
+    assert np.allclose(res.state.x[tip, 2] - X[tip, 2], -1e-4 * 2e-4 / 0.005)
