@@ -155,3 +155,16 @@ def test_missing_icp_file_is_named(tmp_path):
     (tmp_path / "CreateMuscles.mac").write_text("")
     with pytest.raises(AnatomyError, match="Fibers.mac"):
         load_icp(tmp_path)
+
+
+@needs_icp
+def test_fallback_to_tongueIcp3_files(tmp_path, icp):
+    """Without tongue.node/tongue.elem the reader uses tongueIcp.3.* and fixes the reversed order."""
+    for f in GEO.iterdir():
+        if f.is_file() and f.name not in ("tongue.node", "tongue.elem"):
+            (tmp_path / f.name).symlink_to(f)
+    an = load_icp(tmp_path)
+    assert an.info["n_hex_reordered"] == 740
+    assert np.allclose(an.mesh.nodes, icp.mesh.nodes, atol=1e-5)  # tongue.node is rounded to 5 digits
+    assert an.tongue_volume() == pytest.approx(icp.tongue_volume(), rel=1e-3)
+    assert sorted(map(tuple, np.sort(an.mesh.cells["hex8"], 1))) == sorted(map(tuple, np.sort(icp.mesh.cells["hex8"], 1)))
