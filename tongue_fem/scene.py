@@ -319,11 +319,27 @@ def apply_overrides(raw: dict, overrides: list[str] | dict | None, source: str =
     return raw
 
 
+def _given_raw(cfg: SceneConfig) -> dict:
+    """The raw dict of what a scene set itself (re-validating the filled-in config instead would
+    read its None defaults as values and mark every section as given)."""
+    d = cfg.to_dict()
+    raw: dict = {}
+    for g in cfg.given:
+        sec, _, key = g.partition(".")
+        if SECTIONS.get(sec) == "list":
+            raw[sec] = d[sec]
+            continue
+        tab = raw.setdefault(sec, {})
+        if key:
+            tab[key] = d[sec][key]
+    return raw
+
+
 def load_scene(path_or_dict, overrides=None) -> SceneConfig:
     """Read and validate a scene from a TOML file path, a TOML string-free dict, or a SceneConfig."""
     if isinstance(path_or_dict, SceneConfig):
         if overrides:
-            raw = apply_overrides(path_or_dict.to_dict(), overrides)
+            raw = apply_overrides(_given_raw(path_or_dict), overrides, f"{path_or_dict.source} --set")
             return validate(raw, path_or_dict.source, path_or_dict.base_dir)
         return path_or_dict
     if isinstance(path_or_dict, dict):
