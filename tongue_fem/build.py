@@ -311,5 +311,7 @@ def _build_contact(cfg, model, anatomy):
             known = sorted(c["surfaces"]) + (sorted(anatomy.surfaces) if anatomy is not None else [])
             raise SceneError(f"{src}: [contact] pairs: unknown pair {name!r}; known: {known}")
         nodes = nodes[~model.fixed[nodes]]
+        if len(nodes) == 0:
+            raise SceneError(f"{src}: [contact] pairs: pair {name!r} has no free contact node (all are fixed)")
         pairs.append(C.ContactPair(name, nodes, target, fkn=fkn[i], ftoln=ftoln[i], friction=c["friction"]))
     return C.Contact(pairs)
