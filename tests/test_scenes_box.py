@@ -128,12 +128,15 @@ def test_compression_energy_bounds_quasistatic_growth_and_balance():
     assert np.ptp(W[t >= t[-1] - 0.02]) < 1e-6 * W[-1]
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="element bound 2 c_d / L (ElementBlock.wave_frequency) underestimates "
-                                      "w_max for a two-cell-thick beam: the default safety 0.9 goes unstable")
 def test_auto_dt_default_safety_is_stable_on_thin_beam():
     cfg = load_scene(SCENES / "box_free_vibration.toml", ["time.safety=0.9", "scene.duration=0.03"])
     res = run_scene(cfg, write=False)
+    # was unstable while the stable step was the element bound 2 c_d / L alone (before the
+    # spectrum calibration): a two-cell-thick beam has modes above it
     assert res.status == "ok", res.message
+    assert res.summary["dt"] == pytest.approx(0.9 * res.summary["dt_limit"], rel=1e-6)
+    assert np.all(np.isfinite(res.state.x))
+    assert np.abs(res.history["energy_kinetic"]).max() < 2.0 * np.abs(res.history["energy_gravity"]).max()
 
 
 def test_prescribed_ramp_with_a_tiny_step_is_not_flagged_unstable():
