@@ -236,7 +236,9 @@ class Simulation:
             supplied = abs(sum(c.potential_energy(m, s) for c in m.components)) + abs(en["work_external"])
             for p in m.prescribed:  # imposed motion: its kinetic energy is supplied, not grown
                 supplied += 0.5 * float(m.mass[p.nodes].sum()) * float(np.dot(p.velocity(s.t), p.velocity(s.t)))
-            ke = en["kinetic"]
+            # en["kinetic"] is v(n-1/2).M v(n+1/2): for the sign-alternating mode of a central-difference
+            # instability it is negative, so the half-step 1/2 v.M v (>= 0) is used as well
+            ke = max(en["kinetic"], integ.kinetic_energy(s)) if hasattr(integ, "kinetic_energy") else en["kinetic"]
             if s.step <= 2:  # the initial state's own energy (initial velocity or deformation)
                 self._initial_energy = max(getattr(self, "_initial_energy", 0.0), ke + en["strain"])
             self.energy_scale = max(self.energy_scale, supplied + getattr(self, "_initial_energy", 0.0))
