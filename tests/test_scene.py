@@ -482,3 +482,22 @@ def test_contact_pair_with_only_fixed_nodes(tmp_path):
     d = dict(BOX, fixed=[{"nodes": "all"}],
              contact={"pairs": ["floor"], "surfaces": {"floor": {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]}}})
     assert_scene_error(write_scene(tmp_path, d), "[contact]", "'floor'", "no free contact node", build=True)
+
+
+def test_scene_reference_lists_every_key():
+    import subprocess
+    import sys
+
+    from tongue_fem.scene_schema import LIST_SECTIONS, SECTIONS
+
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "scene_reference.py")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    text = p.stdout
+    for sec, spec in SECTIONS.items():
+        assert f"## {sec}\n" in text, sec
+        for k in (LIST_SECTIONS[sec] if spec == "list" else spec):
+            assert f"| `{k.name}` |" in text, f"{sec}.{k.name}"
+    assert "| `safety` | number | `0.9` | — | > 0, <= 1 |" in text
+    doc = (ROOT / "docs" / "SCENES.md").read_text()
+    for sec in SECTIONS:
+        assert f"## {sec}\n" in doc, f"docs/SCENES.md lacks [{sec}]: rerun scripts/scene_reference.py"
