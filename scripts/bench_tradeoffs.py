@@ -320,5 +320,22 @@ def plot(out, path):
     print("wrote", path)
 
 
+
+
+def markdown(out) -> str:
+    """The measured table as Markdown (docs/TRADEOFFS.md embeds it)."""
+    lines = ["| scene | case | status | dt [us] | wall s/s | CPU s/s | peak RSS MB | landmark err mm | midsag err mm | max nodal err mm | GGP dFmax N | MH dFmax N |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in out["rows"]:
+        lines.append(f"| {r['scene']} | {r['case']} | {r.get('status')} | {fmt((r.get('dt') or 0) * 1e6, '{:.1f}')} | "
+                     f"{fmt(r.get('wall_s_per_sim_s'))} | {fmt(r.get('cpu_s_per_sim_s'))} | {fmt(r.get('peak_rss_mb'), '{:.0f}')} | "
+                     f"{fmt(r.get('landmark_mm'))} | {fmt(r.get('midsag_mm'))} | {fmt(r.get('max_nodal_mm'))} | "
+                     f"{fmt(r.get('ggp_force_err_N'))} | {fmt(r.get('mh_force_err_N'))} |")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "--markdown":  # print the table of an existing JSON
+        print(markdown(json.loads(Path(sys.argv[2] if len(sys.argv) > 2 else ROOT / "scripts/results/bench_tradeoffs.json").read_text())))
+    else:
+        main()
