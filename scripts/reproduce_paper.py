@@ -86,15 +86,17 @@ def _group_forces(model, hist):
 
 
 def run_one(job: dict) -> dict:
-    """One run; an implicit run whose Newton iteration fails is rerun once from the start with half
-    the step (both attempts are reported: ``first_attempt``)."""
+    """One run; an implicit run whose Newton iteration fails (seen with the soft-palate contact,
+    supine) is rerun once from the start with central difference at its stable step (both attempts
+    are reported: ``first_attempt``)."""
     r = _run_one(job)
     dt = next((float(o.split("=", 1)[1]) for o in job["overrides"] if o.startswith("time.dt=")), None)
     if r["status"] == "unstable" and "Newton failed" in r.get("message", "") and dt:
         first = {k: r[k] for k in ("status", "message", "wall_s")}
         first["t_stop"] = r["time"][r["last_frame"]] if "time" in r else None
         first["dt"] = dt
-        r = _run_one({**job, "overrides": list(job["overrides"]) + [f"time.dt={dt / 2!r}"]})
+        ov = [o for o in job["overrides"] if not o.startswith(("time.dt=", "time.integrator="))]
+        r = _run_one({**job, "overrides": ov + ["time.integrator=central_difference"]})
         r["first_attempt"] = first
         r["wall_s"] += first["wall_s"]
     return r
@@ -438,7 +440,7 @@ def write_report(path, res, args, total_wall):
                 sm = r.get("summary", {})
                 st_ = r["status"] if "first_attempt" not in r else (
                     f"{r['status']} (first try at dt = {r['first_attempt']['dt']} s: {r['first_attempt']['status']} at "
-                    f"t = {_fmt(r['first_attempt']['t_stop'] or float('nan'))} s, Newton failed; rerun at dt/2)")
+                    f"t = {_fmt(r['first_attempt']['t_stop'] or float('nan'))} s, Newton failed; rerun with central difference)")
                 a(f"| {r['name']} | {st_} | {sm.get('steps')} | {_fmt(sm.get('dt') or float('nan'),4)} | "
                   f"{_fmt(sm.get('simulated_time') or float('nan'),3)} | {r['wall_s']:.1f} | "
                   f"{_fmt(sm.get('wall_s_per_simulated_s') or float('nan'),1)} |")
