@@ -465,6 +465,19 @@ def write_report(path, res, args, total_wall):
         a(f"Gain runs: c = 40: {g['c40']['status']}, wall {g['c40']['wall_s']:.1f} s, smallest dt "
           f"{_fmt(g['c40']['dt_min'] or float('nan'),6)} s; c = 112: {g['c112']['status']}, wall {g['c112']['wall_s']:.1f} s, "
           f"smallest dt {_fmt(g['c112']['dt_min'] or float('nan'),6)} s. Figure `docs/reproduction/stability.png`.\n")
+    a("## Problems seen in these runs\n")
+    bad = [r for r in res["runs"] if r["status"] != "ok" or "first_attempt" in r]
+    if not bad:
+        a("None: every run ended `ok`.\n")
+    for r in bad:
+        fa = r.get("first_attempt")
+        if fa:
+            a(f"* `{r['model']}` {r['name']}: `{s['integrator']}` stopped at t = {_fmt(fa['t_stop'] or float('nan'))} s "
+              f"({fa['status']}: {' '.join(fa['message'][:160].split())}...); rerun with central difference: {r['status']} "
+              f"{r['message'][:160]}")
+        else:
+            a(f"* `{r['model']}` {r['name']}: {r['status']}: {' '.join(r['message'][:200].split())}")
+    a("")
     a("## Tongue mass (paper: 92 g)\n")
     mass = res["mass"]
     a("| mesh | tongue volume [cm^3] | tongue mass at 1000 kg/m^3 [g] |")
@@ -494,7 +507,12 @@ def main(argv=None):
     ap.add_argument("--sweep-duration", type=float, default=0.3)
     ap.add_argument("--stability-model", default="builtin-coarse", choices=("builtin-coarse", "builtin-medium", "icp"))
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--report-only", action="store_true", help="rewrite the report from <out>/results.json")
     args = ap.parse_args(argv)
+    if args.report_only:
+        res = json.loads((Path(args.out) / "results.json").read_text(encoding="utf-8"))
+        write_report(Path(args.report), res, args, res["total_wall_s"])
+        return
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
