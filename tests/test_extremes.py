@@ -177,7 +177,7 @@ def test_lambda_gain_c_112(tmp_path, c):
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 @pytest.mark.parametrize("delay", [0.0, 0.05])
 def test_feedback_delay_extremes(tmp_path, delay):
-    """Delay 50 ms runs. Delay 0 must run or stop cleanly (it currently stops: see the xfail below)."""
+    """Delay 50 ms runs. Delay 0 must run or stop cleanly (the undelayed reflex enters the stable-step bound)."""
     duration = 0.03
     res = run(FIG5, tmp_path, duration, [f"muscles.delay={delay}", "mesh.resolution=coarse", "output.contour=false"])
     if delay > 0:
@@ -190,9 +190,11 @@ def test_feedback_delay_extremes(tmp_path, delay):
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(reason="engine: with delay = 0 the lambda feedback (rho c exp(cA) stiffness, force-velocity) "
-                          "is not in the stable-step estimate; the automatic step diverges at ~8 ms (coarse fig5)",
-                   strict=False)
+@pytest.mark.xfail(strict=True, reason=(
+    "known limitation: with delay = 0 the reflex tension and the activation stiffening it drives form an "
+    "undelayed explicit loop; the undelayed reflex spring and damper are in the stable-step bound, but the "
+    "tension -> stiffness coupling still oscillates with period 2 steps and the run stops as 'unstable' "
+    "(test_feedback_delay_extremes[0.0] checks that stop is clean)"))
 def test_zero_delay_runs_at_the_automatic_step():
     res = run_scene(FIG5, duration=0.03, overrides=["muscles.delay=0.0", "mesh.resolution=coarse"], write=False)
     assert res.status == "ok", res.message
@@ -280,13 +282,10 @@ def test_zero_damping_conserves_energy(tmp_path):
     ke = np.asarray(res.history["energy_kinetic"])
     assert np.isfinite(tot).all() and ke.max() > 0
     V = np.asarray(res.history["energy_gravity"])
-    # energy balance KE + W + V - W_ext stays ~0 relative to the work of gravity (loose: see the xfail)
+    # energy balance KE + W + V - W_ext stays ~0 relative to the work of gravity (loose; the closed balance is checked below)
     assert np.abs(tot).max() < 0.03 * np.abs(V).max(), (np.abs(tot).max(), np.abs(V).max())
 
 
-@pytest.mark.xfail(reason="engine: Simulation._record adds the potential energy at t(n+1) to the integrator's "
-                          "energy_n (kinetic, strain at t(n)): energy_total is off by power x dt (1.5 % of the "
-                          "gravity work here), so the undamped balance is not closed to round-off", strict=False)
 def test_zero_damping_energy_balance_is_closed():
     sc = {"mesh": {"source": "builtin:tongue", "resolution": "coarse"}, "gravity": {}, "damping": {"alpha": 0.0, "beta": 0.0},
           "output": {"every": 0.005}}

@@ -175,7 +175,8 @@ def _validate_table(src, where, spec: list, table: dict, given: set, prefix: str
             raise _err(src, where, f"unknown key {k!r}; known keys: {sorted(names)}")
     out = {}
     for key in spec:
-        if key.name in table:
+        # None (no TOML spelling; it comes from a SceneConfig's to_dict()) means "the default"
+        if key.name in table and table[key.name] is not None:
             out[key.name] = _check_value(src, where, key, table[key.name])
             given.add(f"{prefix}.{key.name}")
         elif key.required:

@@ -78,6 +78,11 @@ SECTIONS: dict = {
         Key("tolerance", "float", 1e-6, "", "implicit: Newton tolerance on the relative residual", gt=0.0),
         Key("max_iterations", "int", 25, "", "implicit: Newton iterations per step", min=1),
         Key("load_steps", "int", 10, "", "static: load increments", min=1),
+        Key("newton", "str", None, doc="implicit: modified (reuse the factorisation while it contracts; dynamics default) | full (static default)",
+            choices=("modified", "full")),
+        Key("contraction", "float", 0.5, "", "implicit, modified Newton: refactorise when the residual ratio exceeds this", gt=0.0, max=1.0),
+        Key("default_dt", "float", 0.01, "s", "implicit: the step dt = \"auto\" gives", gt=0.0),
+        Key("hht_alpha", "float", 0.0, "", "newmark: HHT-alpha numerical damping (0: average acceleration)", min=-1.0 / 3.0, max=0.0),
     ],
     "contact": [
         Key("pairs", "strs", [], "", "contact pairs: anatomy surfaces (hard_palate, soft_palate, mandible) or [contact.surfaces] names"),

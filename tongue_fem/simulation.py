@@ -85,6 +85,9 @@ class Simulation:
         if m.controller is not None:
             m.controller.update(m, self.state, self.control)
         self.dt_limit, self.dt_source, self.dt_index = self.integrator.stable_dt(self.control)
+        if m.controller is not None and getattr(m.controller, "delay", 1.0) <= 0.0:
+            # an undelayed reflex is a stiffness that changes as fast as exp(c A): re-estimate each step
+            self.reestimate_every = 1
         self.auto_dt = self.dt is None
         if self.auto_dt:
             if not np.isfinite(self.dt_limit):
@@ -92,7 +95,7 @@ class Simulation:
             self.dt = self.safety * self.dt_limit
         elif self.dt <= 0:
             raise SimulationError(f"dt must be > 0 s, got {self.dt}")
-        elif self.dt > self.dt_limit and not self.allow_unstable:
+        elif self.dt > self.dt_limit and not self.allow_unstable and self.dt_source != "implicit":
             raise SimulationError(
                 f"dt = {self.dt:.4g} s is above the stability limit {self.dt_limit:.4g} s "
                 f"(set by {self._source_text()}); use dt <= {self.dt_limit:.4g} s, dt = \"auto\", or allow_unstable = true",
@@ -103,6 +106,7 @@ class Simulation:
         self.max_displacement = 0.0
         self.energy_scale = 0.0
         self.dt_min = self.dt
+        self.dt_initial = self.dt
         self._next_frame = 0.0
 
     def _source_text(self) -> str:
@@ -120,13 +124,20 @@ class Simulation:
                  "dissipated": st.dissipated, "work_external": st.work_external}
         return e
 
-    def _record(self, state, energies: dict) -> None:
+    def _record(self, state, energies: dict, previous=None) -> None:
+        """Record a frame at ``state``. The integrator's energies may refer to the start of the last
+        step (central difference: t(n), since KE(n) needs v(n+1/2)); the potential energies are then
+        taken at ``previous`` (the state at t(n)) so that the balance adds terms of one instant."""
         m = self.model
         series = {}
         for k, val in energies.items():
             if k != "time":
                 series[f"energy_{k}"] = float(val)
-        pot = m.potential_energy(state)
+        pot_state = state
+        if previous is not None and "time" in energies and abs(energies["time"] - previous.t) < abs(energies["time"] - state.t):
+            pot_state = previous
+        series["energy_time"] = float(energies.get("time", state.t))
+        pot = m.potential_energy(pot_state)
         for k, val in pot.items():
             series[f"energy_{k}"] = val
         series["energy_total"] = (series.get("energy_kinetic", 0.0) + series.get("energy_strain", 0.0)
@@ -184,7 +195,7 @@ class Simulation:
                 self.state = s0
                 if s0.t >= self._next_frame - eps or s0.t >= t_end - eps:
                     self.max_displacement = max(self.max_displacement, float(np.linalg.norm(s0.x - X, axis=1).max()))
-                    self._record(s0, self.energies())
+                    self._record(s0, self.energies(), previous=s1)
                     while self._next_frame <= s0.t + eps:
                         self._next_frame += self.output_every
                 for cb in self.callbacks:
@@ -207,6 +218,14 @@ class Simulation:
 
     def _reestimate(self) -> None:
         lim, src, idx = self.integrator.stable_dt(self.control)
+        if not (lim > 1e-4 * self.dt_initial):
+            # NaN, 0 or a collapse by 4 orders of magnitude: a stiffness blew up (e.g. a reflex
+            # loop gone unstable drives exp(c A) up); continuing would only crawl
+            st = self.state
+            raise SimulationError(
+                f"at step {st.step}, t = {st.t:.6g} s the stable step became {lim:.3g} s (set by "
+                f"{src if src != 'element' else f'element {idx}'}): the model's stiffness diverged",
+                status="unstable", step=st.step, time=st.t, element=idx if src == "element" else None)
         self.dt_limit, self.dt_source, self.dt_index = lim, src, idx
         if self.auto_dt:
             new = self.safety * lim
@@ -214,7 +233,7 @@ class Simulation:
             if new < self.dt or new > 1.25 * self.dt:
                 self.dt = new
                 self.dt_min = min(self.dt_min, new)
-        elif self.dt > lim and not self.allow_unstable:
+        elif self.dt > lim and not self.allow_unstable and src != "implicit":
             st = self.state
             raise SimulationError(
                 f"at step {st.step}, t = {st.t:.6g} s the stability limit fell to {lim:.4g} s "

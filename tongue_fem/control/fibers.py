@@ -229,6 +229,7 @@ class MuscleFibers:
         # rate dependence of the tension, set by the controller (force-velocity factor):
         # dT_i/d(dl_i/dt) [N s/m] and the time constant [s] of the rate filter it goes through
         self.rate_gain = np.zeros(self.n_fibers)
+        self.length_gain = np.zeros(self.n_fibers)  # dT/dl [N/m] of an undelayed reflex (controller sets it)
         self.rate_time_constant = 0.0
 
     # ------------------------------------------------------------- geometry
@@ -302,6 +303,17 @@ class MuscleFibers:
             okk = ok & (self._node_k > 0)
             if np.any(okk):
                 om2 += float(np.max(self._node_k[okk] / m[okk]))
+        if np.any(self.length_gain > 0):
+            # an undelayed reflex spring k_f along fiber f: omega^2 <= sum_f k_f |dl_f/dx_j|^2 / m_j
+            inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
+            x = getattr(self, "_x_last", None)
+            if x is None or len(x) != n:
+                x = np.asarray(model.X, dtype=np.float64)
+            k_node = np.zeros(n)
+            _rate_damping_bound(np.ascontiguousarray(x), self.seg, self.seg_fiber,
+                                np.ascontiguousarray(self.length_gain, dtype=np.float64), inv_m, self.n_fibers,
+                                np.zeros((n, 3)), np.zeros(self.n_fibers), k_node)
+            om2 += float(k_node.max())
         if np.any(self.rate_gain > 0):
             inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
             x = getattr(self, "_x_last", None)

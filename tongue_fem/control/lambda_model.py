@@ -339,6 +339,14 @@ class LambdaController(_MuscleController):
             # the rate dependence dT/d(dl/dt) for the fibers' stable-step bound
             M = self.rho_fiber * np.expm1(self.c * A)
             self.fibers.rate_gain[:] = M * self.fv.derivative(rate_now, self.fibers.rest_lengths)
+        if self.delay <= 0.0:
+            # no delay: the reflex acts on the current length and rate, i.e. as an explicitly
+            # integrated spring k = dT/dl = rho c exp(c A) (and damper mu k) along each fiber;
+            # the fibers' stable-step bound must include them (with a delay the loop's stability
+            # is the physical question the model asks, and is left to it)
+            k = self.rho_fiber * self.c * np.exp(self.c * A) * (A > 0)
+            self.fibers.length_gain[:] = k
+            self.fibers.rate_gain[:] = self.fibers.rate_gain + self.mu * k if self.fv is not None else self.mu * k
         T = self.tension(A, rate_now)
         control.fiber_activation[:] = A
         control.fiber_tension[:] = T

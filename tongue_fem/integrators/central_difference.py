@@ -130,7 +130,11 @@ class CentralDifference:
     def step(self, model, state_in, state_out, control, dt: float) -> None:
         """Advance ``state_in`` (x(n), v(n-1/2)) by ``dt`` [s] into ``state_out`` (x(n+1), v(n+1/2))."""
         if self._needs_factor(dt, state_in):
-            self._factorise(dt, state_in)
+            try:
+                self._factorise(dt, state_in)
+            except SimulationError as exc:
+                raise SimulationError(f"step {state_in.step + 1}, t = {state_in.t + dt:.6g} s, dt = {dt:.3g} s: {exc}",
+                                      status=exc.status, step=state_in.step + 1, time=state_in.t + dt) from exc
         f = self._f
         W = model.forces(state_in, control, f, self._fnc)
         self.strain_energy = W

@@ -135,7 +135,7 @@ class _Implicit:
         self.tolerance = float(tc.get("tolerance", 1e-6))
         self.max_iterations = int(tc.get("max_iterations", 25))
         self.load_steps = int(tc.get("load_steps", 10))
-        self.newton = str(tc.get("newton", self.default_newton))
+        self.newton = str(tc.get("newton") or self.default_newton)
         if self.newton not in ("modified", "full"):
             raise ValueError(f"newton must be 'modified' or 'full', got {self.newton!r}")
         self.contraction = float(tc.get("contraction", 0.5))
