@@ -92,6 +92,7 @@ def test_pure_penalty_resting_force_is_weight():
     W = m.sum() * G
     assert np.allclose(-st.x[bottom, 2], W / 4 / 2000.0, rtol=1e-2)
     assert c.history()["contact_force_floor"] == pytest.approx(W, rel=1e-3)
+    assert c.conservative
     assert c.potential_energy(model, st) == pytest.approx(4 * 0.5 * 2000.0 * (W / 4 / 2000.0) ** 2, rel=2e-2)
 
 

@@ -82,4 +82,5 @@ def test_with_real_element_block_and_model():
     f = np.zeros_like(st.x)
     c.add_forces(model, st, model.passive_control(), f)
     assert np.allclose(f[top, 2], -k * 1e-4)
-    assert c.potential_energy(model, st) == pytest.approx(np.sum(0.5 * k * 1e-8))
+    assert c.stored_energy(model, st) == pytest.approx(np.sum(0.5 * k * 1e-8))
+    assert not c.conservative and c.potential_energy(model, st) == 0.0

@@ -162,6 +162,11 @@ class Contact:
     al_relaxation : float in (0, 1], beta of lambda <- lambda + beta (p - lambda)
     gate : float, quasi-static gate as a fraction of FTOLN
     follow_activation : bool, the element-based stiffness follows ``control.element_scale``
+    conservative : bool or None. True: the forces derive from ``potential_energy`` (the stored
+        penalty energy) and integrators do not book their work; False: ``potential_energy`` is 0
+        and the integrators book the contact work in ``work_external`` (exact with multiplier
+        updates and friction). None (default): True only for a frictionless pure penalty
+        (``al_update="off"``). ``stored_energy`` always gives the stored energy.
 
     Protocol: ``add_forces``, ``potential_energy``, ``max_frequency``, ``after_step``,
     ``add_tangent``, ``summary``, ``history`` (see :mod:`tongue_fem.model`). The model needs
@@ -173,7 +178,7 @@ class Contact:
     name = "contact"
 
     def __init__(self, pairs, al_update: str = "quasi_static", al_relaxation: float = 1.0, gate: float = 0.5,
-                 follow_activation: bool = True):
+                 follow_activation: bool = True, conservative: bool | None = None):
         self.pairs = list(pairs)
         names = [p.name for p in self.pairs]
         if len(set(names)) != len(names):
@@ -186,6 +191,9 @@ class Contact:
         self.al_relaxation = float(al_relaxation)
         self.gate = float(gate)
         self.follow_activation = bool(follow_activation)
+        if conservative is None:
+            conservative = al_update == "off" and all(p.friction == 0 for p in self.pairs)
+        self.conservative = bool(conservative)
         self._states = [_PairState(p) for p in self.pairs]
         self._stiff_data = None
         self._stiff_model = None
@@ -370,7 +378,16 @@ class Contact:
             f[pair.nodes[on]] += fn[on]  # nodes of a pair are unique
 
     def potential_energy(self, model, state) -> float:
-        """Stored contact energy [J]: sum p^2/(2k) (normal) + |f_t|^2/(2 k_t) (stick springs)."""
+        """[J] ``stored_energy`` when the component is ``conservative``, else 0.
+
+        A non-conservative component's work is accounted by the integrators (``work_external``);
+        reporting its stored energy as well would count it twice in the energy balance.
+        """
+        return self.stored_energy(model, state) if self.conservative else 0.0
+
+    def stored_energy(self, model, state) -> float:
+        """Stored contact energy [J]: sum p^2/(2k) over active nodes (= 1/2 k g^2 penalty part
+        - lambda g + lambda^2/(2k) multiplier part) + sum |f_t|^2/(2 k_t) (friction stick springs)."""
         E = 0.0
         for i, pair in enumerate(self.pairs):
             k = self._k(model, None, i)
