@@ -84,3 +84,36 @@ def test_with_real_element_block_and_model():
     assert np.allclose(f[top, 2], -k * 1e-4)
     assert c.stored_energy(model, st) == pytest.approx(np.sum(0.5 * k * 1e-8))
     assert not c.conservative and c.potential_energy(model, st) == 0.0
+
+
+def test_from_anatomy_builds_pairs_and_orients():
+    from tongue_fem.contact import DEFAULT_FTOLN
+    from tongue_fem.contact.targets import TriangleSurface
+    h = 0.002
+    model, mesh = fake_model(h)
+    top = mesh.node_sets["z_max"]
+    zt = mesh.nodes[:, 2].max()
+    V = np.array([[-0.01, -0.01, zt + 1e-3], [0.02, -0.01, zt + 1e-3], [0.02, 0.02, zt + 1e-3], [-0.01, 0.02, zt + 1e-3]])
+    up = np.array([[0, 1, 2], [0, 2, 3]])  # normal +z: wrong side for the block below
+    anat = SimpleNamespace(mesh=mesh, surfaces={"hard_palate": SimpleNamespace(vertices=V, triangles=up),
+                                                "mandible": SimpleNamespace(vertices=V - [0, 0, 0.012], triangles=up[:, ::-1])},
+                           contact_nodes={"hard_palate": top, "mandible": mesh.node_sets["z_min"]})
+    c = Contact.from_anatomy(anat)
+    assert [p.name for p in c.pairs] == ["hard_palate", "mandible"]
+    assert c.pairs[0].ftoln == DEFAULT_FTOLN["hard_palate"] == 2e-4 and c.pairs[1].ftoln == 3e-4
+    assert isinstance(c.pairs[0].target, TriangleSurface) and c.pairs[0].fkn == 0.1
+    # flipped so that the block's top nodes are on the allowed side (gap +1 mm)
+    assert np.allclose(c.pairs[0].target.gap(mesh.nodes[top])[0], 1e-3)
+    # the mandible plane is 12 mm below z_min: out of reach (gap +inf) but on the allowed side
+    q = c.pairs[1].target.query(mesh.nodes[mesh.node_sets["z_min"]], method="brute", radius=np.inf)
+    assert np.all(q.gap > 0)
+    f = np.zeros_like(mesh.nodes)
+    state = SimpleNamespace(t=0.0, x=mesh.nodes.copy(), v=np.zeros_like(mesh.nodes))
+    state.x[top, 2] += 1.5e-3  # push the top through the palate by 0.5 mm
+    c.add_forces(model, state, None, f)
+    assert np.all(f[top, 2] < 0)
+    c.after_step(model, state)
+    s = c.summary()
+    assert s["hard_palate"]["n_faces"] == 2 and s["hard_palate"]["max_penetration_m"] == pytest.approx(5e-4)
+    hist = c.history()
+    assert hist["contact_force_hard_palate"] == pytest.approx(-f[top, 2].sum()) and hist["contact_force_mandible"] == 0

@@ -200,11 +200,14 @@ class Contact:
 
     @classmethod
     def from_anatomy(cls, anatomy, fkn: float = 0.1, ftoln=None, friction: float = 0.0, cutoff: float = 3e-3,
-                     max_depth: float = 2e-3, names=None, **kwargs) -> "Contact":
+                     max_depth: float = 2e-3, names=None, auto_orient: bool = True, **kwargs) -> "Contact":
         """One pair per name of ``anatomy.surfaces`` that also has ``anatomy.contact_nodes``.
 
         ftoln : None (paper values: 0.2 mm palates, 0.3 mm mandible), float, or {pair: float}
         names : subset of pair names to build (default: all); other kwargs go to Contact.
+        auto_orient : flip a target whose normals point away from the tongue: the allowed side is
+            the side where most of the pair's nodes lie in the reference configuration
+            (``anatomy.mesh.nodes``), judged by the exact signed distance.
         """
         from .targets import TriangleSurface
 
@@ -221,6 +224,13 @@ class Contact:
             else:
                 tol = float(ftoln)
             target = TriangleSurface.from_target(surf, name, cutoff=cutoff, max_depth=max_depth)
+            X = getattr(getattr(anatomy, "mesh", None), "nodes", None)
+            if auto_orient and X is not None and not target.closed:
+                q = target.query(np.asarray(X)[np.asarray(anatomy.contact_nodes[name], np.int64)], method="brute",
+                                 radius=np.inf, max_depth=np.inf)
+                ok = q.status == 1
+                if ok.any() and np.sum(q.gap[ok] < 0) > np.sum(q.gap[ok] > 0):
+                    target = target.flipped()
             pairs.append(ContactPair(name, anatomy.contact_nodes[name], target, fkn=fkn, ftoln=tol, friction=friction))
         return cls(pairs, **kwargs)
 
