@@ -320,9 +320,13 @@ def test_config_is_frozen_and_filled(tmp_path):
 
 def test_quality_preset_fills_only_what_the_scene_did_not_set():
     cfg = load_scene({"time": {"quality": "preview"}})
-    assert cfg["mesh"]["formulation"] == "reduced"
-    cfg = load_scene({"time": {"quality": "preview"}, "mesh": {"formulation": "full"}})
+    assert cfg["time"]["integrator"] == "backward_euler"
+    cfg = load_scene({"time": {"quality": "preview", "integrator": "central_difference"},
+                      "mesh": {"formulation": "full"}})
+    assert cfg["time"]["integrator"] == "central_difference"
     assert cfg["mesh"]["formulation"] == "full"
+    cfg = load_scene({"time": {"quality": "converged"}})
+    assert cfg["mesh"]["resolution"] == "fine" and cfg["time"]["safety"] == 0.5
 
 
 # ------------------------------------------------------------------ fuzz
@@ -468,7 +472,7 @@ def test_overrides_on_a_loaded_config_keep_its_meaning(tmp_path):
     assert cfg2["scene"]["duration"] == 0.5
     assert cfg2.source == cfg.source
     assert not cfg2.has("contact") and not cfg2.has("muscles") and not cfg2.has("gravity")
-    assert cfg2["mesh"]["formulation"] == "reduced"            # the preset still applies
+    assert cfg2["time"]["integrator"] == "backward_euler"      # the preset still applies
     assert cfg2["fixed"] == cfg["fixed"]
     cfg3 = load_scene(cfg, ["material.c10=2000.0"])
     assert cfg3["material"]["bulk_modulus"] == 1.0e4            # set by the scene: kept

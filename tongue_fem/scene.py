@@ -32,9 +32,15 @@ class SceneError(ValueError):
 # Quality presets (issue 9): what each sets unless the scene sets it itself. The numbers behind
 # them are measured by scripts/bench_tradeoffs.py and stated in the README.
 QUALITY_PRESETS = {
-    "preview": {"mesh.formulation": "reduced", "mesh.resolution": "coarse", "time.safety": 0.9},
-    "paper": {"mesh.formulation": "fbar", "mesh.resolution": "medium", "time.safety": 0.9},
-    "converged": {"mesh.formulation": "fbar", "mesh.resolution": "fine", "time.safety": 0.5},
+    # measured by scripts/bench_tradeoffs.py (docs/TRADEOFFS.md), Figure 5 scene, 0.1 s window:
+    # preview 0.042 mm landmark error at 3.3 CPU s per simulated s (13x cheaper than paper)
+    "preview": {"time.integrator": "backward_euler", "mesh.formulation": "fbar", "mesh.resolution": "medium"},
+    # paper: 1e-4 mm from the dt-converged reference at 44 CPU s per simulated s
+    "paper": {"time.integrator": "central_difference", "mesh.formulation": "fbar", "mesh.resolution": "medium",
+              "time.safety": 0.9},
+    # converged: finer mesh (the resolution, not the step, dominates the error) and half the step
+    "converged": {"time.integrator": "central_difference", "mesh.formulation": "fbar", "mesh.resolution": "fine",
+                  "time.safety": 0.5},
 }
 
 
