@@ -355,9 +355,12 @@ class _Implicit:
         if not np.isfinite(rn):
             return self._fail(log, "non-finite residual at the predictor", raise_on_fail)
         fresh_needed = not self._lu_valid(key, s)
+        # absolute floor: a residual below 1e-10 of the model's weight is round-off (an unloaded
+        # model has |f| ~ 0 and no meaningful relative residual)
+        floor = 1e-10 * 9.81 * float(model.mass.sum())
         for it in range(self.max_iterations):
             rel = log.rel[-1]
-            if rel <= tol:
+            if rel <= tol or log.abs[-1] <= floor:
                 log.converged = True
                 break
             if fresh_needed or self._lu_key is None:
