@@ -76,6 +76,7 @@ SECTIONS: dict = {
         Key("reestimate_every", "int", 50, "", "steps between stable-step re-estimates (0: never)", min=0),
         Key("mass_scaling_dt", "float", None, "s", "selective mass scaling: raise each element's step to this target", gt=0.0),
         Key("tolerance", "float", 1e-6, "", "implicit: Newton tolerance on the relative residual", gt=0.0),
+        Key("increment_tolerance", "float", 1e-8, "m", "implicit: also converged when the largest nodal increment is below this and |r|/|f| < 100 x tolerance", gt=0.0),
         Key("max_iterations", "int", 25, "", "implicit: Newton iterations per step", min=1),
         Key("load_steps", "int", 10, "", "static: load increments", min=1),
         Key("newton", "str", None, doc="implicit: modified (reuse the factorisation while it contracts; dynamics default) | full (static default)",

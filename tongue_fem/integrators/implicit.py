@@ -109,6 +109,7 @@ class NewtonLog:
 
     def __init__(self, label: str):
         self.label = label
+        self.inc = []      # largest nodal increment [m] of each accepted iteration
         self.rel = []      # relative residual ||r|| / ||scale|| at each iterate (first = predictor)
         self.abs = []      # ||r|| [N]
         self.alpha = []    # accepted line-search factor per iteration
@@ -119,6 +120,8 @@ class NewtonLog:
         lines = [f"  iter {k:2d}: |r| = {a:.3e} N, |r|/|f| = {r:.3e}" for k, (a, r) in enumerate(zip(self.abs, self.rel))]
         for k, (al, fr) in enumerate(zip(self.alpha, self.fresh)):
             lines[k] += f"  -> step {al:.3g}{' (new tangent)' if fr else ''}"
+            if k < len(self.inc):
+                lines[k] += f", max increment {self.inc[k]:.2e} m"
         return "\n".join(lines)
 
 
@@ -133,6 +136,7 @@ class _Implicit:
         tc.update(kw)
         self.model = model
         self.tolerance = float(tc.get("tolerance", 1e-6))
+        self.increment_tolerance = float(tc.get("increment_tolerance") or 1e-8)
         self.max_iterations = int(tc.get("max_iterations", 25))
         self.load_steps = int(tc.get("load_steps", 10))
         self.newton = str(tc.get("newton") or self.default_newton)
@@ -395,9 +399,18 @@ class _Implicit:
             log.abs.append(rn)
             log.rel.append(rn / scale if scale > 0 else 0.0)
             fresh_needed = self.newton == "full" or ratio > self.contraction
-            if not log.rel[-1] <= tol and float(np.max(np.abs(self._winc * alpha * dq))) <= 1e-14 * self._length(model) \
-                    and log.rel[-1] <= 1e4 * tol:
+            inc = float(np.max(np.abs(self._winc * alpha * dq)))
+            log.inc.append(inc)
+            if not log.rel[-1] <= tol and inc <= 1e-14 * self._length(model) and log.rel[-1] <= 1e4 * tol:
                 log.converged = True
+                break
+            # dual criterion: the iterate no longer moves (increment below increment_tolerance [m])
+            # and the residual is within 100 x tolerance. Stalls of this kind come from contact on
+            # faceted targets (the normal turns at triangle edges, a term the tangent omits) and
+            # leave |r| at ~1e-6 N, far below any physical force of the model.
+            if not log.rel[-1] <= tol and inc <= self.increment_tolerance and log.rel[-1] <= 100 * tol:
+                log.converged = True
+                self.stats["increment_converged"] = self.stats.get("increment_converged", 0) + 1
                 break
         else:
             if log.rel[-1] <= tol:
