@@ -408,7 +408,8 @@ class _Implicit:
             # and the residual is within 100 x tolerance. Stalls of this kind come from contact on
             # faceted targets (the normal turns at triangle edges, a term the tangent omits) and
             # leave |r| at ~1e-6 N, far below any physical force of the model.
-            if not log.rel[-1] <= tol and inc <= self.increment_tolerance and log.rel[-1] <= 100 * tol:
+            if (not log.rel[-1] <= tol and inc <= self.increment_tolerance and log.rel[-1] <= 100 * tol
+                    and ratio > 0.5):  # a stall, not a solve still converging fast
                 log.converged = True
                 self.stats["increment_converged"] = self.stats.get("increment_converged", 0) + 1
                 break
