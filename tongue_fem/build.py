@@ -314,4 +314,4 @@ def _build_contact(cfg, model, anatomy):
         if len(nodes) == 0:
             raise SceneError(f"{src}: [contact] pairs: pair {name!r} has no free contact node (all are fixed)")
         pairs.append(C.ContactPair(name, nodes, target, fkn=fkn[i], ftoln=ftoln[i], friction=c["friction"]))
-    return C.Contact(pairs)
+    return C.Contact(pairs, al_update=c["al_update"], gate=c["gate"])
