@@ -80,6 +80,12 @@ class Simulation:
         m = self.model
         if self.state is None:
             self.state = m.initial_state()
+        if self.state.t == 0 and self.state.step == 0:
+            # a run from the start: stateful parts (delay buffer, contact multipliers) start afresh,
+            # so one Model can serve several runs
+            for c in list(m.components) + ([m.controller] if m.controller is not None else []):
+                if hasattr(c, "reset"):
+                    c.reset()
         if self.control is None:
             self.control = m.passive_control()
         if m.controller is not None:
@@ -229,10 +235,14 @@ class Simulation:
         self.dt_limit, self.dt_source, self.dt_index = lim, src, idx
         if self.auto_dt:
             new = self.safety * lim
-            # shrink at once; grow back only by a clear margin (each change refactorises the damping)
-            if new < self.dt or new > 1.25 * self.dt:
-                self.dt = new
-                self.dt_min = min(self.dt_min, new)
+            # steps live on a geometric grid dt0 x 0.9^k: a change of step refactorises the damping
+            # operator (~40 ms for the tongue), so small drifts of the limit must not change it.
+            # Shrink at once to the grid value below the new limit; grow back only by >= 2 grid steps.
+            k = int(np.ceil(np.log(new / self.dt_initial) / np.log(0.9) - 1e-9))
+            grid = self.dt_initial * 0.9 ** k
+            if grid < self.dt or grid >= self.dt / 0.81:
+                self.dt = grid
+                self.dt_min = min(self.dt_min, grid)
         elif self.dt > lim and not self.allow_unstable and src != "implicit":
             st = self.state
             raise SimulationError(

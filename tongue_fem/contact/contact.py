@@ -194,7 +194,7 @@ class Contact:
         if conservative is None:
             conservative = al_update == "off" and all(p.friction == 0 for p in self.pairs)
         self.conservative = bool(conservative)
-        self._states = [_PairState(p) for p in self.pairs]
+        self.reset()
         self._stiff_data = None
         self._stiff_model = None
 
@@ -544,6 +544,10 @@ class Contact:
     def multipliers(self) -> dict:
         """{pair: (k,) lambda [N]} (copies)."""
         return {p.name: st.lam.copy() for p, st in zip(self.pairs, self._states)}
+
+    def reset(self) -> None:
+        """Forget the run's history (multipliers, friction anchors, maxima) for a new run at t = 0."""
+        self._states = [_PairState(p) for p in self.pairs]
 
     def summary(self) -> dict:
         """{pair: {...}}: run maxima (penetration [m], total normal force [N]) and sizes."""

@@ -97,6 +97,15 @@ class _MuscleController:
         self._last_activation = np.zeros(self.n_muscles)
         self._last_cmd = np.array([evaluate(c, 0.0) for c in self.commands])
 
+    def reset(self) -> None:
+        """Forget the run's history (recordings, peaks) so a new run can start at t = 0."""
+        self._rec_t, self._rec_F, self._rec_a, self._rec_cmd = [], [], [], []
+        self._last_rec = -np.inf
+        self._peak_force[:] = 0.0
+        self._peak_activation[:] = 0.0
+        self._last_force[:] = 0.0
+        self._last_activation[:] = 0.0
+
     # ------------------------------------------------------------ names
     def known_names(self) -> list[str]:
         return sorted(set(self.names) | set(self.groups))
@@ -274,6 +283,7 @@ class LambdaController(_MuscleController):
         cap = int(capacity) if capacity is not None else capacity_for(self.delay, self.dt_hint, 8)
         self.auto_grow = bool(auto_grow)
         self.buffer = DelayBuffer(cap, self.n_fibers, delay=self.delay)
+        self._capacity0 = cap
         self._l = np.zeros(self.n_fibers)
         self._ld = np.zeros(self.n_fibers)
         self._rate_now = np.zeros(self.n_fibers)
@@ -302,6 +312,13 @@ class LambdaController(_MuscleController):
         if self.max_tension is not None:
             T = np.minimum(T, self.max_tension)
         return T
+
+    def reset(self) -> None:
+        """Forget the run's history: empty delay buffer and rate filter, no recordings."""
+        super().reset()
+        self.buffer = DelayBuffer(self._capacity0, self.n_fibers, delay=self.delay)
+        self._rate_f[:] = 0.0
+        self._t_rate = None
 
     def normalised_activation(self, forces) -> np.ndarray:
         """a_m = min(1, F_m / (activation_ref rho_m)) (n_muscles,)."""
