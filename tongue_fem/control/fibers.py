@@ -303,27 +303,12 @@ class MuscleFibers:
             okk = ok & (self._node_k > 0)
             if np.any(okk):
                 om2 += float(np.max(self._node_k[okk] / m[okk]))
+        inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
         if np.any(self.length_gain > 0):
             # an undelayed reflex spring k_f along fiber f: omega^2 <= sum_f k_f |dl_f/dx_j|^2 / m_j
-            inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
-            x = getattr(self, "_x_last", None)
-            if x is None or len(x) != n:
-                x = np.asarray(model.X, dtype=np.float64)
-            k_node = np.zeros(n)
-            _rate_damping_bound(np.ascontiguousarray(x), self.seg, self.seg_fiber,
-                                np.ascontiguousarray(self.length_gain, dtype=np.float64), inv_m, self.n_fibers,
-                                np.zeros((n, 3)), np.zeros(self.n_fibers), k_node)
-            om2 += float(k_node.max())
+            om2 += self._chain_bound(self.length_gain, model, inv_m)
         if np.any(self.rate_gain > 0):
-            inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
-            x = getattr(self, "_x_last", None)
-            if x is None or len(x) != n:
-                x = np.asarray(model.X, dtype=np.float64)
-            lam_node = np.zeros(n)
-            _rate_damping_bound(np.ascontiguousarray(x), self.seg, self.seg_fiber,
-                                np.ascontiguousarray(self.rate_gain, dtype=np.float64), inv_m, self.n_fibers,
-                                np.zeros((n, 3)), np.zeros(self.n_fibers), lam_node)
-            lam = float(lam_node.max())
+            lam = self._chain_bound(self.rate_gain, model, inv_m)
             tau = float(self.rate_time_constant)
             if lam > 0:
                 if tau <= 0:
@@ -334,6 +319,18 @@ class MuscleFibers:
                     om = (1.0 - np.sqrt(1.0 - 4.0 * lam * tau)) / (2.0 * tau)
                 om2 += om * om
         return float(np.sqrt(om2))
+
+    def _chain_bound(self, gain, model, inv_m) -> float:
+        """max over nodes of sum over fibers of gain_f |dl_f/dx_j|^2 / m_j, at the last positions."""
+        n = len(inv_m)
+        x = getattr(self, "_x_last", None)
+        if x is None or len(x) != n:
+            x = np.asarray(model.X, dtype=np.float64)
+        out = np.zeros(n)
+        _rate_damping_bound(np.ascontiguousarray(x), self.seg, self.seg_fiber,
+                            np.ascontiguousarray(gain, dtype=np.float64), inv_m, self.n_fibers,
+                            np.zeros((n, 3)), np.zeros(self.n_fibers), out)
+        return float(out.max())
 
     def add_tangent(self, model, state, control, rows: list, cols: list, vals: list) -> None:
         """Append the geometric stiffness -df/dx of the fiber pulls as COO triplets.
