@@ -91,10 +91,11 @@ SECTIONS: dict = {
         Key("ftoln", "number_or_list", 2.0e-4, "m", "allowed penetration (Ansys FTOLN), one or one per pair", gt=0.0),
         Key("friction", "float", 0.0, "", "Coulomb friction coefficient", min=0.0),
         Key("al_update", "str", "quasi_static", doc="augmented-Lagrangian multiplier updates: quasi_static (a node is "
-            "updated once its normal motion has been calm for a contact period; safe in impacts) | always (every step "
-            "while a node penetrates more than FTOLN: converges fast in heavily damped, creeping scenes such as the "
-            "paper's tongue, but pumps energy into undamped impacts) | off (pure penalty)",
-            choices=("quasi_static", "always", "off")),
+            "updated once its normal motion has been calm for a contact period; safe in impacts and initial "
+            "penetrations) | pressing (every step while a node penetrates more than FTOLN and is not already moving "
+            "out: fast and free of wind-up on the heavily damped, creeping tongue; the paper scenes use it) | always "
+            "(every step while penetrating: winds up on slow tissue) | off (pure penalty)",
+            choices=("quasi_static", "pressing", "always", "off")),
         Key("gate", "float", 0.5, "", "quasi_static updates: calm means normal motion amplitude < gate x FTOLN", gt=0.0),
         Key("nodes", "str", None, "", "contact nodes for [contact.surfaces] pairs (selector; default: boundary nodes)"),
         Key("surfaces", "table", {}, "", "extra rigid targets: [contact.surfaces.NAME] type = plane | sphere | mesh"),

@@ -183,8 +183,8 @@ class Contact:
         names = [p.name for p in self.pairs]
         if len(set(names)) != len(names):
             raise ValueError(f"contact pair names repeat: {names}")
-        if al_update not in ("quasi_static", "always", "off"):
-            raise ValueError(f"al_update must be 'quasi_static', 'always' or 'off', got {al_update!r}")
+        if al_update not in ("quasi_static", "pressing", "always", "off"):
+            raise ValueError(f"al_update must be 'quasi_static', 'pressing', 'always' or 'off', got {al_update!r}")
         if not 0 < al_relaxation <= 1:
             raise ValueError(f"al_relaxation must be in (0, 1], got {al_relaxation}")
         self.al_update = al_update
@@ -472,8 +472,13 @@ class Contact:
                     cand &= st.quiet >= 2.0 * np.pi / np.sqrt(w2)
                 else:
                     cand[:] = False
+            elif mode == "pressing":
+                # update only while the node is not already being pushed out (v . n <= 0): the
+                # multiplier waits for the (slow, heavily damped) tissue to answer the last update
+                # instead of winding up as "always" does on a creeping tongue
+                cand &= vn <= 0.0
             elif mode != "always":
-                raise ValueError(f"mode must be 'always', 'quasi_static' or 'off', got {mode!r}")
+                raise ValueError(f"mode must be 'always', 'pressing', 'quasi_static' or 'off', got {mode!r}")
             if cand.any():
                 lam_new = st.lam[cand] + self.al_relaxation * (p[cand] - st.lam[cand])
                 p_new = np.maximum(0.0, lam_new + k[cand] * pen[cand])
