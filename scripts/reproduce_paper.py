@@ -41,6 +41,7 @@ PAPER = {
     "force_supine": {"GGP": 1.33, "MH": 2.66},
     "c": 40.0, "c_unstable": 112.0, "delay_stable_ms": [10, 20],
 }
+BETAS = (0.3, 0.1)  # s, lighter stiffness-proportional damping for the gain study
 DELAYS_MS = [0, 10, 15, 20, 40]
 
 
@@ -147,6 +148,13 @@ def stability_jobs(model_key, source_ov, duration, sweep_duration):
     for c in (40, 112):
         jobs.append({"model": model_key, "kind": "gain", "name": f"fig2_c{c}", "c": c,
                      "scene": str(SCENES / f"fig2_c{c}.toml"), "duration": duration, "overrides": source_ov + cd})
+    # the same gain study with lighter stiffness-proportional damping: the paper's beta = 0.7 s
+    # damps the reflex loop strongly; the instability the paper reports for c = 112 shows below it
+    for beta in BETAS:
+        for c in (40, 112):
+            jobs.append({"model": model_key, "kind": "gain_beta", "name": f"fig2_c{c}_beta{beta}", "c": c, "beta": beta,
+                         "scene": str(SCENES / f"fig2_c{c}.toml"), "duration": duration,
+                         "overrides": source_ov + cd + [f"damping.beta={beta!r}"]})
     for d in DELAYS_MS:
         jobs.append({"model": model_key, "kind": "delay", "name": f"delay_{d}ms", "delay_ms": d,
                      "scene": str(SCENES / "fig5_upright.toml"), "duration": sweep_duration,
@@ -376,6 +384,28 @@ def analyse_stability(runs):
                      f"c = 40: status {c40['status']}, RMS {_fmt(o['c40']['rms_N'],3)} N (growth {_fmt(o['c40']['growth'])}), "
                      f"late KE {o['c40']['kinetic_late_max_J']:.2e} J; RMS ratio {_fmt(ratio,1)}",
                      verdict(blew and c40["status"] == "ok", c40["status"] == "ok" and ratio > 3)))
+    btab = []
+    for beta in BETAS:
+        pair = {c: runs.get(f"fig2_c{c}_beta{beta}") for c in (40, 112)}
+        if not all(pair.values()):
+            continue
+        entry = {"beta_s": beta}
+        for c, r in pair.items():
+            o = oscillation(r["time"], r["group_force"].get("total", [np.nan] * len(r["time"])), 0.4 * r["duration"])
+            stable = r["status"] == "ok" and not (o["growth"] > 1.5)
+            entry[f"c{c}"] = {"status": r["status"], "stable": bool(stable), "growth": o["growth"], "rms_N": o["rms_N"],
+                              "t_end_s": float(r["time"][-1]) if len(r["time"]) else float("nan"), "message": r["message"]}
+        btab.append(entry)
+    nums["damping_sweep"] = btab
+    if btab:
+        hit = [e for e in btab if not e["c112"]["stable"] and e["c40"]["stable"]]
+        rows.append(("Fig 2 / 3.2 with lighter damping: c = 112 unstable where c = 40 is stable",
+                     "c = 112 unstable, c = 40 stable",
+                     "; ".join(f"beta = {e['beta_s']} s: c = 112 {'UNSTABLE' if not e['c112']['stable'] else 'stable'} "
+                               f"({e['c112']['status']}, growth {_fmt(e['c112']['growth'])}), c = 40 "
+                               f"{'UNSTABLE' if not e['c40']['stable'] else 'stable'} ({e['c40']['status']}, growth "
+                               f"{_fmt(e['c40']['growth'])})" for e in btab),
+                     verdict(bool(hit))))
     sweep = [runs[k] for k in sorted(runs, key=lambda k: runs[k].get("delay_ms", 0)) if runs[k].get("kind") == "delay"]
     table = []
     for r in sweep:

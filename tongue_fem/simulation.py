@@ -91,6 +91,7 @@ class Simulation:
         if m.controller is not None:
             m.controller.update(m, self.state, self.control)
         self.dt_limit, self.dt_source, self.dt_index = self.integrator.stable_dt(self.control)
+        self._scale_estimated = self.control.element_scale.copy()
         if m.controller is not None and getattr(m.controller, "delay", 1.0) <= 0.0:
             # an undelayed reflex is a stiffness that changes as fast as exp(c A): re-estimate each step
             self.reestimate_every = 1
@@ -188,6 +189,11 @@ class Simulation:
                 dt = min(self.dt, t_end - s0.t)
                 if controller is not None:
                     controller.update(m, s0, self.control)
+                    # activation stiffening can raise a cell's stiffness 17-fold within a few
+                    # steps: re-estimate the stable step at once when any cell stiffened by > 5 %
+                    # since the last estimate (a cheap max over cells each step)
+                    if self.reestimate_every and np.max(self.control.element_scale / self._scale_estimated) > 1.05:
+                        self._reestimate()
                 integ.step(m, s0, s1, self.control, dt)
                 for c in after:
                     c.after_step(m, s1)
@@ -223,6 +229,7 @@ class Simulation:
         return self
 
     def _reestimate(self) -> None:
+        self._scale_estimated = self.control.element_scale.copy()
         lim, src, idx = self.integrator.stable_dt(self.control)
         if not (lim > 1e-4 * self.dt_initial):
             # NaN, 0 or a collapse by 4 orders of magnitude: a stiffness blew up (e.g. a reflex

@@ -133,8 +133,11 @@ class CentralDifference:
             try:
                 self._factorise(dt, state_in)
             except SimulationError as exc:
-                raise SimulationError(f"step {state_in.step + 1}, t = {state_in.t + dt:.6g} s, dt = {dt:.3g} s: {exc}",
-                                      status=exc.status, step=state_in.step + 1, time=state_in.t + dt) from exc
+                bad = not (np.isfinite(state_in.x).all() and np.isfinite(state_in.v).all())
+                raise SimulationError(
+                    f"step {state_in.step + 1}, t = {state_in.t + dt:.6g} s, dt = {dt:.3g} s: "
+                    + ("non-finite state (the run diverged)" if bad else str(exc)),
+                    status="unstable" if bad else exc.status, step=state_in.step + 1, time=state_in.t + dt) from exc
         f = self._f
         W = model.forces(state_in, control, f, self._fnc)
         self.strain_energy = W
