@@ -47,8 +47,10 @@ def _print_summary(s: dict, directory, out=sys.stdout) -> None:
     w(f"model         {s.get('n_nodes')} nodes, {ne.get('hex8', 0)} hex8 + {ne.get('tet4', 0)} tet4, "
       f"mass {1e3 * s.get('mass_kg', 0):.1f} g\n")
     if s.get("steps") is not None:
+        explicit = s.get("integrator") == "central_difference"
+        lim = f"stable limit {s.get('dt_limit', 0):.3g} s" if explicit else f"{s.get('integrator')}"
         w(f"time          {s.get('simulated_time', 0):.4f} s simulated in {s.get('steps')} steps of "
-          f"{s.get('dt', 0):.3g} s (limit {s.get('dt_limit', 0):.3g} s), wall {s.get('wall_time_s', 0):.2f} s\n")
+          f"{s.get('dt', 0):.3g} s ({lim}), wall {s.get('wall_time_s', 0):.2f} s\n")
         w(f"displacement  max {1e3 * (s.get('max_displacement_m') or 0):.2f} mm, final {1e3 * (s.get('final_displacement_m') or 0):.2f} mm\n")
     en = s.get("energy") or {}
     if en:

@@ -95,7 +95,7 @@ def summarize(built: Built, sim: Simulation | None, status: str, message: str, w
     hist = sim.history
     energy = {}
     for k, v in hist.items():
-        if k.startswith("energy_") and len(v):
+        if k.startswith("energy_") and k != "energy_time" and len(v):
             energy[k[7:]] = float(v[-1])
     out.update({
         "steps": sim.steps_taken, "dt": sim.dt, "dt_min": sim.dt_min, "dt_limit": sim.dt_limit,
