@@ -186,7 +186,6 @@ class Simulation:
         X = m.X
         try:
             while s0.t < t_end - eps:
-                dt = min(self.dt, t_end - s0.t)
                 if controller is not None:
                     controller.update(m, s0, self.control)
                     # activation stiffening can raise a cell's stiffness 17-fold within a few
@@ -194,6 +193,7 @@ class Simulation:
                     # since the last estimate (a cheap max over cells each step)
                     if self.reestimate_every and np.max(self.control.element_scale / self._scale_estimated) > 1.05:
                         self._reestimate()
+                dt = min(self.dt, t_end - s0.t)
                 integ.step(m, s0, s1, self.control, dt)
                 for c in after:
                     c.after_step(m, s1)
