@@ -73,6 +73,11 @@ class CentralDifference:
         self._pending = None  # (v(n), dt, v(n+1/2)) of the previous step, whose dissipation needs C v(n+1/2)
         self.strain_energy = 0.0
         self._mass3 = np.repeat(model.mass, 3)
+        # nodes held at X (fixed and not prescribed), as an index array for the per-step reset
+        fixed_static = model.fixed.copy()
+        for p in model.prescribed:
+            fixed_static[p.nodes] = False
+        self._fixed_static = np.flatnonzero(fixed_static)
 
     # ----------------------------------------------------------- operators
     def damping_force(self, v: np.ndarray) -> np.ndarray:
@@ -146,15 +151,18 @@ class CentralDifference:
 
         # prescribed velocities at n+1/2 and their change
         v_new = v.copy()
-        dvp = np.zeros_like(v)
-        th = state_in.t + 0.5 * dt
-        for p in model.prescribed:
-            vp = p.velocity(th)
-            dvp[p.nodes] = vp[None, :] - v[p.nodes]
-            v_new[p.nodes] = vp[None, :]
+        dvp = None
+        if model.prescribed:
+            dvp = np.zeros_like(v)
+            th = state_in.t + 0.5 * dt
+            for p in model.prescribed:
+                vp = p.velocity(th)
+                dvp[p.nodes] = vp[None, :] - v[p.nodes]
+                v_new[p.nodes] = vp[None, :]
         Cv = self.damping_force(v)
-        r = dt * (f - Cv)
-        if np.any(dvp):
+        r = f - Cv
+        r *= dt
+        if dvp is not None and np.any(dvp):
             c = dt / 2 if self.treatment == "implicit" else 0.0
             r -= model.mass[:, None] * dvp * (1 + c * self.alpha)
             if self.K0 is not None and c > 0:
@@ -184,11 +192,9 @@ class CentralDifference:
             rigid_out.append(type(rs)(com, R, V, om))
         for p in model.prescribed:
             x_new[p.nodes] = model.X[p.nodes] + p.u(t1)
-        fixed_static = model.fixed.copy()
-        for p in model.prescribed:
-            fixed_static[p.nodes] = False
-        x_new[fixed_static] = model.X[fixed_static]
-        v_new[fixed_static] = 0.0
+        fs = self._fixed_static
+        x_new[fs] = model.X[fs]
+        v_new[fs] = 0.0
 
         # energy bookkeeping: damping dissipation with the averaged velocity; work of the
         # non-conservative components (fibers, contact multipliers) and of prescribed nodes
