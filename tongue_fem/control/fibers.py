@@ -231,42 +231,8 @@ class MuscleFibers:
         self.rate_gain = np.zeros(self.n_fibers)
         self.length_gain = np.zeros(self.n_fibers)  # dT/dl [N/m] of an undelayed reflex (controller sets it)
         self.rate_time_constant = 0.0
-        # g_f^T A^-1 g_f [1/kg] per fiber, g_f = dl_f/dx, A the integrator's velocity operator
-        # (M + dt/2 C for the implicit Rayleigh treatment): set by the integrator after each
-        # factorisation (``set_operator_compliance``); None: the lumped masses are used
-        self.operator_compliance = None
-        fn = np.concatenate([np.stack([self.seg_fiber, self.seg[:, 0]], 1), np.stack([self.seg_fiber, self.seg[:, 1]], 1)])
-        self._fiber_node = np.unique(fn, axis=0) if len(fn) else np.zeros((0, 2), np.int64)  # (fiber, node) pairs
 
     # ------------------------------------------------------------- geometry
-    def length_gradients(self, x: np.ndarray):
-        """G (n_fibers, 3 n_nodes) sparse: row f is dl_f/dx at positions x (n_nodes, 3) [m/m]."""
-        import scipy.sparse as sp
-
-        a, b = self.seg[:, 0], self.seg[:, 1]
-        d = x[b] - x[a]
-        L = np.linalg.norm(d, axis=1)
-        u = d / np.where(L > 0, L, 1.0)[:, None]
-        rows = np.repeat(np.concatenate([self.seg_fiber, self.seg_fiber]), 3)
-        cols = np.concatenate([(3 * a[:, None] + np.arange(3)).ravel(), (3 * b[:, None] + np.arange(3)).ravel()])
-        vals = np.concatenate([-u.ravel(), u.ravel()])
-        return sp.csr_matrix((vals, (rows, cols)), shape=(self.n_fibers, 3 * len(x)))
-
-    def set_operator_compliance(self, c) -> None:
-        """Per-fiber g_f^T A^-1 g_f (n_fibers,) [1/kg] of the integrator's operator (or None)."""
-        self.operator_compliance = None if c is None else np.asarray(c, np.float64).reshape(self.n_fibers)
-
-    def _node_sum_bound(self, gain, model, inv_m) -> float:
-        """max over nodes of the sum over the fibers through it of gain_f x compliance_f."""
-        if self.operator_compliance is None:
-            return self._chain_bound(gain, model, inv_m)
-        lam_f = np.asarray(gain, np.float64) * self.operator_compliance
-        node = np.zeros(len(inv_m))
-        fn = self._fiber_node
-        np.add.at(node, fn[:, 1], lam_f[fn[:, 0]])
-        node[inv_m == 0] = 0.0
-        return float(node.max()) if len(node) else 0.0
-
     def fiber_lengths(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Chain lengths (n_fibers,) [m] at positions x (n_nodes, 3)."""
         if out is None:
@@ -340,9 +306,9 @@ class MuscleFibers:
         inv_m = np.where(ok, 1.0 / np.where(m > 0, m, 1.0), 0.0)
         if np.any(self.length_gain > 0):
             # an undelayed reflex spring k_f along fiber f: omega^2 <= sum_f k_f |dl_f/dx_j|^2 / m_j
-            om2 += self._node_sum_bound(self.length_gain, model, inv_m)
+            om2 += self._chain_bound(self.length_gain, model, inv_m)
         if np.any(self.rate_gain > 0):
-            lam = self._node_sum_bound(self.rate_gain, model, inv_m)
+            lam = self._chain_bound(self.rate_gain, model, inv_m)
             tau = float(self.rate_time_constant)
             if lam > 0:
                 if tau <= 0:

@@ -100,7 +100,7 @@ class CentralDifference:
             self._solve = lambda r: r
         elif (self.K0 is None or c == 0) and not m.rigid_bodies:
             dinv = 1.0 / A.diagonal()
-            self._solve = lambda r, dinv=dinv: (dinv * r) if r.ndim == 1 else dinv[:, None] * r
+            self._solve = lambda r, dinv=dinv: dinv * r
         else:
             try:
                 # symmetric mode with minimum degree on A^T + A: least fill for this SPD operator
@@ -112,16 +112,6 @@ class CentralDifference:
             self._solve = lu.solve
         self._dt_fact = dt
         self._R_fact = [rs.rotation.copy() for rs in state.rigid]
-        # explicit fiber dampers/springs (force-velocity, undelayed reflex) act through this
-        # operator, not through M alone: give the fibers their exact compliance g^T A^-1 g
-        for comp in m.components:
-            if hasattr(comp, "set_operator_compliance") and comp.n_fibers:
-                G = comp.length_gradients(state.x) @ T          # (n_fibers, n_gen)
-                if G.shape[1] == 0:
-                    continue
-                Gt = np.asarray(G.T.todense())
-                H = self._solve(Gt) if Gt.ndim == 2 else Gt
-                comp.set_operator_compliance(np.einsum("ij,ij->j", Gt, H))
 
     def _needs_factor(self, dt, state) -> bool:
         if self._solve is None or self._dt_fact != dt:
@@ -133,17 +123,7 @@ class CentralDifference:
         return False
 
     def stable_dt(self, control) -> tuple[float, str, int]:
-        """The integrator's stability limit [s] for the model and control, with its source.
-
-        Fibers bound their explicit dampers through this integrator's operator (see
-        ``_factorise``); before the first factorisation the operator is factorised once at the
-        lumped-mass estimate (a smaller step: a heavier-damped, conservative compliance).
-        """
-        if self._solve is None and any(hasattr(c, "set_operator_compliance") and c.n_fibers
-                                       for c in self.model.components):
-            om0, _, _ = self.model.max_frequency(control)
-            if om0 > 0 and np.isfinite(om0):
-                self._factorise(0.9 * 2.0 / om0, self.model.initial_state())
+        """The integrator's stability limit [s] for the model and control, with its source."""
         om, src, idx = self.model.max_frequency(control)
         if om <= 0:
             return np.inf, src, idx
