@@ -47,3 +47,17 @@ def test_c112_goes_unstable_with_the_same_step(runs):
     assert "step" in r.message
     assert r.state.t < 0.5                        # it did not reach the end
     assert _oscillation_growth(r) > 1.2           # a growing oscillation before it stopped
+
+
+def test_saturated_step_instability_is_caught():
+    """Above the force-velocity damper's bound (dt B <= 2 M) the c = 112 tongue does not blow up:
+    it settles into a period-2 limit cycle (velocities flip sign every step). The health check
+    stops it as unstable instead of returning a smooth-looking, wrong answer."""
+    ov = ["mesh.resolution='coarse'", "time.dt=2.1e-4", "time.allow_unstable=true", "output.every=0.002"]
+    r = run_scene("scenes/paper/fig2_c112.toml", duration=0.5, overrides=ov, write=False)
+    assert r.status == "unstable", r.message
+    assert "velocity reversal" in r.message and "step" in r.message
+    # the automatic step (within the bound) runs the same scene cleanly
+    ok = run_scene("scenes/paper/fig2_c112.toml", duration=0.3, overrides=ov[:1] + ov[3:], write=False)
+    assert ok.status == "ok", ok.message
+    assert ok.summary["dt"] < 2.1e-4

@@ -283,3 +283,17 @@ class Simulation:
                     f"energy growth at step {s.step}, t = {s.t:.6g} s: kinetic energy {ke:.3g} J exceeds twice the "
                     f"energy the loads supplied ({self.energy_scale:.3g} J); dt = {self.dt:.3g} s is unstable for this model",
                     status="unstable", step=s.step, time=s.t)
+            # a saturated (nonlinear) step instability does not grow but leaves the velocities
+            # flipping sign every step: v(n-1/2).M v(n+1/2) < 0 for many checks in a row. A physical
+            # oscillation is at a turning point (where that product is briefly negative) for one step.
+            half = integ.kinetic_energy(s) if hasattr(integ, "kinetic_energy") else 0.0
+            if en["kinetic"] < -0.1 * half and half > 1e-9 * max(self.energy_scale, 1e-12):
+                self._flips = getattr(self, "_flips", 0) + 1
+                if self._flips >= 8:
+                    raise SimulationError(
+                        f"step-to-step velocity reversal at step {s.step}, t = {s.t:.6g} s: the velocities have "
+                        f"flipped sign every step for {self._flips} checks in a row (a period-2 numerical "
+                        f"oscillation); dt = {self.dt:.3g} s is unstable for this model", status="unstable",
+                        step=s.step, time=s.t)
+            else:
+                self._flips = 0
