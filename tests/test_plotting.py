@@ -149,3 +149,11 @@ def test_library_does_not_use_pyplot_state(tmp_path):
         plot_contours(m, [("initial", m.nodes)])
         plot_history([0, 1], {"a": [0, 1]}, "a")
         assert "matplotlib.pyplot" not in sys.modules
+
+
+def test_head_in_parentheses_sets_the_paper_line_style():
+    from tongue_fem.plotting import style_for
+
+    assert style_for("fig5_upright (supine)")["linestyle"] == style_for("supine")["linestyle"]
+    assert style_for("fig5_supine (upright)")["linestyle"] == style_for("upright")["linestyle"]
+    assert style_for("supine")["linestyle"] != style_for("upright")["linestyle"]

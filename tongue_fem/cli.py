@@ -114,7 +114,9 @@ def main(argv=None) -> int:
                 for path in plot_result(d):
                     print(path)
             if len(args.results) > 1:
-                print(plot_comparison(args.results, path=args.output or "comparison.png"))
+                out = args.output or "comparison.png"
+                plot_comparison(args.results, path=out)
+                print(out)
             return 0
         from .run import run_scene
 

@@ -53,6 +53,12 @@ def style_for(label: str, index: int = 0) -> dict:
     dotted, "supine"/"lying" dashed (substrings of the label, case-insensitive); other labels by
     position ``index`` (0: solid as an initial contour, then dotted, dashed, ...)."""
     low = str(label).lower()
+    # an explicit head orientation in parentheses ("fig5_upright (supine)") wins over the name
+    if "(" in low:
+        inner = low[low.rfind("(") + 1:]
+        for keys, st in _KEYWORD_STYLES:
+            if any(inner.startswith(k) for k in keys):
+                return dict(st)
     for keys, st in _KEYWORD_STYLES:
         if any(k in low for k in keys):
             return dict(st)
@@ -324,7 +330,13 @@ def _contour_triangles(h: dict) -> np.ndarray:
 def _run_label(summary: dict, directory) -> str:
     sc = summary.get("scene", {}) or {}
     name = (sc.get("scene", {}) or {}).get("name") if isinstance(sc.get("scene"), dict) else None
-    return str(name or summary.get("name") or Path(directory).name)
+    label = str(name or summary.get("name") or Path(directory).name)
+    # the head orientation decides the paper's line style (upright dotted, supine dashed): name it
+    g = sc.get("gravity") if isinstance(sc.get("gravity"), dict) else None
+    head = g.get("head") if g else None
+    if head is not None and str(head) not in label:
+        label += f" ({head})" if isinstance(head, str) else f" (pitch {head:g} deg)"
+    return label
 
 
 def plot_result(result_dir, plane=None, surfaces: dict | None = None) -> list:
