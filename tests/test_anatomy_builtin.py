@@ -5,23 +5,10 @@ import pytest
 from tongue_fem.anatomy import BUNDLE_NAMES, AnatomyError, builtin_tongue, load_anatomy
 from tongue_fem.anatomy.io import anatomy_from_arrays, anatomy_to_arrays
 from tongue_fem.anatomy.loader import builtin_file
+from reference_geometry import hex_gauss_jacobians
 
 RES = ["coarse", "medium", "fine"]
 HEX_COUNTS = {"coarse": (200, 300), "medium": (700, 1000), "fine": (3000, 6000)}
-
-
-def hex_gauss_jacobians(X, conn):
-    """Own NumPy reference: det(dx/dxi) at the 2x2x2 Gauss points of VTK hex8 cells, (ne, 8)."""
-    c = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
-                  [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float)
-    g = 1 / np.sqrt(3)
-    out = []
-    for q in [(i, j, k) for i in (-g, g) for j in (-g, g) for k in (-g, g)]:
-        q = np.array(q)
-        f = 1 + c * q
-        dN = np.stack([c[:, 0] * f[:, 1] * f[:, 2], c[:, 1] * f[:, 0] * f[:, 2], c[:, 2] * f[:, 0] * f[:, 1]], 1) / 8
-        out.append(np.linalg.det(np.einsum("eai,aj->eij", X[conn], dN)))
-    return np.stack(out, 1)
 
 
 @pytest.fixture(scope="module", params=RES)

@@ -6,6 +6,7 @@ import pytest
 
 from tongue_fem.anatomy import AnatomyError, load_anatomy, load_icp
 from tongue_fem.anatomy.ansys import parse_components, read_elems, read_nodes
+from reference_geometry import hex_gauss_jacobians
 
 ICP_DIR = Path(__file__).resolve().parents[2] / "shared" / "reference" / "artisynth_tongue"
 GEO = ICP_DIR / "tongue3d" / "geometry"
@@ -15,18 +16,6 @@ needs_icp = pytest.mark.skipif(not (GEO / "tongue.elem").is_file(),
 BUNDLE_CELLS = {"GGP": 49, "GGM": 11, "GGA": 14, "STY": 16, "GH": 12, "MH": 24, "HG": 20, "VERT": 94, "TRANS": 132,
                 "IL": 14}
 FIBERS = [12, 12, 4, 4, 6, 6, 9, 9, 6, 6, 14, 14, 10, 10, 27, 27, 51, 51, 4, 4, 22]
-
-
-def hex_gauss_jacobians(X, conn):
-    c = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
-                  [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], float)
-    g = 1 / np.sqrt(3)
-    out = []
-    for q in [(i, j, k) for i in (-g, g) for j in (-g, g) for k in (-g, g)]:
-        f = 1 + c * np.array(q)
-        dN = np.stack([c[:, 0] * f[:, 1] * f[:, 2], c[:, 1] * f[:, 0] * f[:, 2], c[:, 2] * f[:, 0] * f[:, 1]], 1) / 8
-        out.append(np.linalg.det(np.einsum("eai,aj->eij", X[conn], dN)))
-    return np.stack(out, 1)
 
 
 @pytest.fixture(scope="module")
