@@ -204,13 +204,13 @@ def build_model(config, overrides=None) -> Built:
 
     K0 = None
     if cfg["damping"]["beta"] > 0 or cfg["time"]["integrator"] == "central_difference":
-        from .integrators import stiffness_matrix
+        from .integrators.common import component_stiffness, stiffness_matrix
 
         st0 = model.initial_state()
         K_el = stiffness_matrix(model, st0, model.passive_control(), components=False)
         model.calibrate_frequency(K_el)
-        if cfg["damping"]["beta"] > 0:
-            K0 = stiffness_matrix(model, st0, model.passive_control())
+        if cfg["damping"]["beta"] > 0:  # the same reference tangent, with the springs' part
+            K0 = (K_el + component_stiffness(model, st0, model.passive_control())).tocsr()
     integrator = make_integrator(cfg, model, K0)
     t = cfg["time"]
     settings = {

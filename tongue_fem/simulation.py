@@ -112,6 +112,8 @@ class Simulation:
         self.wall_time = 0.0
         self.max_displacement = 0.0
         self.energy_scale = 0.0
+        self._initial_energy = 0.0   # [J] the initial state's own kinetic + strain energy
+        self._flips = 0              # consecutive checks with velocities reversing every step
         self.dt_min = self.dt
         self.dt_initial = self.dt
         self._next_frame = 0.0
@@ -274,10 +276,11 @@ class Simulation:
                 supplied += 0.5 * float(m.mass[p.nodes].sum()) * float(np.dot(p.velocity(s.t), p.velocity(s.t)))
             # en["kinetic"] is v(n-1/2).M v(n+1/2): for the sign-alternating mode of a central-difference
             # instability it is negative, so the half-step 1/2 v.M v (>= 0) is used as well
-            ke = max(en["kinetic"], integ.kinetic_energy(s)) if hasattr(integ, "kinetic_energy") else en["kinetic"]
+            half = integ.kinetic_energy(s)
+            ke = max(en["kinetic"], half)
             if s.step <= 2:  # the initial state's own energy (initial velocity or deformation)
-                self._initial_energy = max(getattr(self, "_initial_energy", 0.0), ke + en["strain"])
-            self.energy_scale = max(self.energy_scale, supplied + getattr(self, "_initial_energy", 0.0))
+                self._initial_energy = max(self._initial_energy, ke + en["strain"])
+            self.energy_scale = max(self.energy_scale, supplied + self._initial_energy)
             if ke > 2.0 * self.energy_scale + 1e-9 and s.step > 2:
                 raise SimulationError(
                     f"energy growth at step {s.step}, t = {s.t:.6g} s: kinetic energy {ke:.3g} J exceeds twice the "
@@ -286,9 +289,8 @@ class Simulation:
             # a saturated (nonlinear) step instability does not grow but leaves the velocities
             # flipping sign every step: v(n-1/2).M v(n+1/2) < 0 for many checks in a row. A physical
             # oscillation is at a turning point (where that product is briefly negative) for one step.
-            half = integ.kinetic_energy(s) if hasattr(integ, "kinetic_energy") else 0.0
             if en["kinetic"] < -0.1 * half and half > 1e-9 * max(self.energy_scale, 1e-12):
-                self._flips = getattr(self, "_flips", 0) + 1
+                self._flips += 1
                 if self._flips >= 8:
                     raise SimulationError(
                         f"step-to-step velocity reversal at step {s.step}, t = {s.t:.6g} s: the velocities have "

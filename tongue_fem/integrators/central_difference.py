@@ -71,7 +71,6 @@ class CentralDifference:
         self._fnc = np.zeros((model.n_nodes, 3))
         self.energy_n = {}
         self._pending = None  # (v(n), dt, v(n+1/2)) of the previous step, whose dissipation needs C v(n+1/2)
-        self.strain_energy = 0.0
         self._mass3 = np.repeat(model.mass, 3)
         # nodes held at X (fixed and not prescribed), as an index array for the per-step reset
         fixed_static = model.fixed.copy()
@@ -145,7 +144,6 @@ class CentralDifference:
                     status="unstable" if bad else exc.status, step=state_in.step + 1, time=state_in.t + dt) from exc
         f = self._f
         W = model.forces(state_in, control, f, self._fnc)
-        self.strain_energy = W
         x, v = state_in.x, state_in.v
         t1 = state_in.t + dt
 

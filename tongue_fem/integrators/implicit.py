@@ -173,7 +173,6 @@ class _Implicit:
         self.residual_history = []
         self.log = None
         self.energy_n = {}
-        self.strain_energy = 0.0
         self.stats = {"steps": 0, "iterations": 0, "factorizations": 0, "force_evaluations": 0,
                       "line_search_cuts": 0, "stale_rejections": 0, "time_factorize": 0.0, "time_tangent": 0.0}
 
@@ -604,7 +603,6 @@ class _Dynamic(_Implicit):
         self._t_end = t1
         s1.dissipated = s0.dissipated + diss
         s1.work_external = s0.work_external + work
-        self.strain_energy = W
         self.stats["steps"] += 1
         self.energy_n = {"time": t1, "kinetic": self.kinetic_energy(s1), "strain": W,
                          "dissipated": s1.dissipated, "work_external": s1.work_external}
@@ -781,7 +779,6 @@ class Static(_Implicit):
         s1.step = s0.step + 1
         s1.dissipated = s0.dissipated
         s1.work_external = s0.work_external + work
-        self.strain_energy = W
         self.stats["steps"] += 1
         self.energy_n = {"time": t1, "kinetic": 0.0, "strain": W, "dissipated": s1.dissipated,
                          "work_external": s1.work_external}
