@@ -202,22 +202,34 @@ def test_springs(tongue):
     assert len(set(s.names)) == 10
 
 
-def _same(a, b):
+def _same(a, b, atol: float = 0.0):
+    """Every array of the two anatomies equal; with ``atol`` > 0, float arrays within atol
+    (absolute, in their SI units: [m] for positions, [-] for weights) and the others equal."""
     za, zb = anatomy_to_arrays(a), anatomy_to_arrays(b)
     assert za.keys() == zb.keys()
     for k in za:
-        assert np.array_equal(za[k], zb[k]), k
+        if atol > 0 and np.issubdtype(za[k].dtype, np.floating):
+            assert za[k].shape == zb[k].shape, k
+            np.testing.assert_allclose(za[k], zb[k], rtol=0, atol=atol, err_msg=k)
+        else:
+            assert np.array_equal(za[k], zb[k]), k
 
 
 @pytest.mark.parametrize("res", RES)
-def test_deterministic_and_file_identical(res):
+def test_deterministic_and_the_generator_reproduces_the_file(res):
+    """The generator gives the same bits twice and through the file format; the committed file
+    (what every run reads) is what it generates, to 1e-12 m / 1e-12 in the weights. Not bit for
+    bit across machines: NumPy picks its SIMD code for sin, cos, exp and the like by the CPU
+    (AVX2, AVX-512), so a regeneration on another CPU differs in the last bits (measured on an
+    AMD EPYC against the file made on the first CI machine: mandible vertices up to 6.2e-14 m,
+    nodes 1.4e-17 m, fiber weights 4.4e-16). Runs read the file, so their results do not."""
     a = builtin_tongue(res)
     _same(a, builtin_tongue(res))
     _same(a, anatomy_from_arrays(anatomy_to_arrays(a)))
     f = builtin_file(res)
     if not f.is_file():
         pytest.skip(f"{f} not generated (run scripts/make_builtin_tongue.py)")
-    _same(a, load_anatomy("builtin:tongue", res))
+    _same(a, load_anatomy("builtin:tongue", res), atol=1e-12)
 
 
 def test_load_anatomy_errors(tmp_path):
