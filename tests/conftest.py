@@ -24,3 +24,16 @@ def icp_dir() -> Path:
     if not (d / "tongue.elem").is_file():
         pytest.skip(f"ICP model not found at {d} (set TONGUE_FEM_ICP_DIR; the model is not distributed with tongue_fem)")
     return d
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache_dir(tmp_path_factory):
+    """The suite's own cache folder (the ICP model cache, :mod:`tongue_fem.anatomy.icp_cache`), so
+    the tests never write into the user's cache; child processes inherit it."""
+    old = os.environ.get("TONGUE_FEM_CACHE_DIR")
+    os.environ["TONGUE_FEM_CACHE_DIR"] = str(tmp_path_factory.mktemp("tongue_fem_cache"))
+    yield
+    if old is None:
+        os.environ.pop("TONGUE_FEM_CACHE_DIR", None)
+    else:
+        os.environ["TONGUE_FEM_CACHE_DIR"] = old

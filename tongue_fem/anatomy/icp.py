@@ -117,10 +117,16 @@ def load_icp(directory, tissue_density: float = 1000.0, spring_stiffness: float 
 
     tissue_density [kg/m^3] for the tongue; the hyoid density is set so that the hyoid weighs 5 g.
     Every file is parsed strictly and the files are checked against each other (counts, ids);
-    AnatomyError names the file, line and item of the first problem.
+    AnatomyError names the file, line and item of the first problem. The assembled model is kept
+    in a content-addressed on-disk cache (:mod:`.icp_cache`: keyed by the files' bytes, the folder,
+    the parameters and the loader's code; ``TONGUE_FEM_CACHE_DIR=off`` turns it off): a hit gives
+    the same arrays without reading the files again.
     """
+    from .icp_cache import cached
+
     d = resolve_icp_dir(directory)
-    return assemble_icp(d, read_icp_files(d), tissue_density, spring_stiffness)
+    return cached(d, icp_files(d), (tissue_density, spring_stiffness),
+                  lambda: assemble_icp(d, read_icp_files(d), tissue_density, spring_stiffness))
 
 
 def assemble_icp(d: Path, files: dict, tissue_density: float = 1000.0, spring_stiffness: float = 25.0) -> Anatomy:
