@@ -188,6 +188,27 @@ def test_flipped_triangle_is_named():
         TriangleSurface(Vd, Td2, "bad_dome")
 
 
+def test_moebius_strip_is_not_orientable():
+    # consistent surfaces skip the orientation walk (no shared edge used the same way twice); a
+    # Moebius strip always has such an edge, so the walk runs and names the loop
+    n = 12
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V = []
+    for a in ang:
+        for w in (-0.3, 0.3):
+            r = 1 + w * np.cos(a / 2)
+            V.append([r * np.cos(a), r * np.sin(a), w * np.sin(a / 2)])
+    V = np.array(V)
+    T = []
+    for k in range(n):
+        a0, b0 = 2 * k, 2 * k + 1
+        a1, b1 = (2 * k + 2, 2 * k + 3) if k < n - 1 else (1, 0)  # the half twist
+        T += [[a0, b0, b1], [a0, b1, a1]]
+    with pytest.raises(OrientationError, match="not orientable"):
+        TriangleSurface(V, np.array(T), "moebius")
+    TriangleSurface(V, np.array(T[:-2]), "strip")  # cut open: orientable and consistent
+
+
 def test_inward_closed_surface_and_wrong_side_points():
     V, T = icosphere(0.01, subdiv=1)
     with pytest.raises(OrientationError, match="inward"):

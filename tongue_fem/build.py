@@ -66,10 +66,11 @@ def build_model(config, overrides=None, *, reference=None, geometry=None) -> Bui
         given; None: loaded here (and adjusted to touch when [contact] says so)
     """
     cfg = load_scene(config, overrides)
+    targets = {}  # the contact targets, made once for adjust_to_touch and contact
     if geometry is None:
         mesh, anatomy = _mesh.load_mesh(cfg)
         with scene_keys(cfg.source, "contact"):
-            mesh, anatomy, penetration = _contact.adjust_to_touch(cfg, mesh, anatomy)
+            mesh, anatomy, penetration = _contact.adjust_to_touch(cfg, mesh, anatomy, targets)
     else:  # as the caller made it: load_geometry (loaded and adjusted to touch once)
         (mesh, anatomy), penetration = geometry, {}
     if cfg.has("hyoid") and anatomy is None:
@@ -103,7 +104,7 @@ def build_model(config, overrides=None, *, reference=None, geometry=None) -> Bui
     if fibers is not None:
         components.append(fibers)
     with scene_keys(cfg.source, "contact"):
-        contact = _contact.contact(cfg, mesh, anatomy, fixed)
+        contact = _contact.contact(cfg, mesh, anatomy, fixed, targets)
     if contact is not None:
         components.append(contact)
     d = cfg["damping"]

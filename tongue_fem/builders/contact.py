@@ -22,19 +22,30 @@ def _scene_target(cfg, s):
     return target.flipped() if s.get("flip", False) else target
 
 
-def _pair_sources(cfg, mesh, anatomy) -> list:
-    """[(name, target, contact nodes)] of the [contact] pairs, in order (fixed nodes not removed)."""
+def _pair_sources(cfg, mesh, anatomy, targets=None) -> list:
+    """[(name, target, contact nodes)] of the [contact] pairs, in order (fixed nodes not removed).
+
+    targets : {pair name: target} memo, filled here with the targets made (None: none kept). The
+    targets depend on neither the node positions nor the fixed nodes, so
+    :func:`~tongue_fem.build.build_model` passes one dict to :func:`adjust_to_touch` and
+    :func:`contact` and each surface is set up once (checks and grid, ~10 ms each).
+    """
     from .. import contact as C
 
     c = cfg["contact"]
+    targets = {} if targets is None else targets
     out = []
     for name in c["pairs"]:
         if name in c["surfaces"]:
-            target = _scene_target(cfg, c["surfaces"][name])
+            if name not in targets:
+                targets[name] = _scene_target(cfg, c["surfaces"][name])
+            target = targets[name]
             nodes = select_nodes(c["nodes"], mesh, cfg.source, "contact") if c["nodes"] is not None else mesh.boundary_nodes()
         elif anatomy is not None and name in anatomy.surfaces:
-            s = anatomy.surfaces[name]
-            target = C.TriangleSurface(s.vertices, s.triangles, name=name)
+            if name not in targets:
+                s = anatomy.surfaces[name]
+                targets[name] = C.TriangleSurface(s.vertices, s.triangles, name=name)
+            target = targets[name]
             nodes = anatomy.contact_nodes[name]
         else:
             known = sorted(c["surfaces"]) + (sorted(anatomy.surfaces) if anatomy is not None else [])
@@ -43,8 +54,9 @@ def _pair_sources(cfg, mesh, anatomy) -> list:
     return out
 
 
-def adjust_to_touch(cfg, mesh, anatomy):
-    """(mesh, anatomy, report) with [contact] initial_penetration = "adjust" applied.
+def adjust_to_touch(cfg, mesh, anatomy, targets=None):
+    """(mesh, anatomy, report) with [contact] initial_penetration = "adjust" applied
+    (targets: the memo of :func:`_pair_sources`, None: none kept).
 
     "adjust" (ANSYS' "adjust to touch"): every contact node that starts inside its pair's target
     (an active contact gap < 0 at the reference positions) is moved onto the target, to its
@@ -61,7 +73,7 @@ def adjust_to_touch(cfg, mesh, anatomy):
     X = np.array(mesh.nodes, dtype=np.float64, copy=True)
     report = {}
     moved = np.zeros(len(X), bool)
-    for name, target, nodes in _pair_sources(cfg, mesh, anatomy):
+    for name, target, nodes in _pair_sources(cfg, mesh, anatomy, targets):
         q = target.query(X[nodes])
         pen = np.isfinite(q.gap) & (q.gap < 0.0)
         r = {"mode": mode, "n_penetrating": int(pen.sum()),
@@ -102,10 +114,10 @@ def _anatomy_at(anatomy, mesh, moved):
     return replace(anatomy, mesh=mesh, muscles=muscles, springs=replace(sp, rest_length=rest))
 
 
-def contact(cfg, mesh, anatomy, fixed):
+def contact(cfg, mesh, anatomy, fixed, targets=None):
     """The Contact component of [contact] (None without the section). A pair is a scene surface
     (its nodes: [contact] nodes, default the boundary) or an anatomy surface (its contact nodes);
-    fixed nodes are left out."""
+    fixed nodes are left out. targets: the memo of :func:`_pair_sources` (None: none kept)."""
     if not cfg.has("contact"):
         return None
     from .. import contact as C
@@ -116,7 +128,7 @@ def contact(cfg, mesh, anatomy, fixed):
     npairs = len(c["pairs"])
     fkn = c["fkn"] if isinstance(c["fkn"], (list, tuple)) else [c["fkn"]] * npairs
     ftoln = c["ftoln"] if isinstance(c["ftoln"], (list, tuple)) else [c["ftoln"]] * npairs
-    for i, (name, target, nodes) in enumerate(_pair_sources(cfg, mesh, anatomy)):
+    for i, (name, target, nodes) in enumerate(_pair_sources(cfg, mesh, anatomy, targets)):
         nodes = nodes[~fixed[nodes]]
         if len(nodes) == 0:
             raise SceneError(f"{src}: [contact] pairs: pair {name!r} has no free contact node (all are fixed)")

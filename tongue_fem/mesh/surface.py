@@ -251,6 +251,11 @@ class TriangleSurface:
         eid = self._edge_id.ravel()
         order = np.argsort(eid, kind="stable")
         se = eid[order]
+        # an edge has at most two uses (_geometry); when no shared edge runs the same way in both,
+        # the walk below flips nothing and raises nothing: skip it (the usual, consistent case)
+        twin = np.flatnonzero(se[1:] == se[:-1])
+        if not np.any(E[order[twin], 0] == E[order[twin + 1], 0]):
+            return
         pair_start = np.flatnonzero(np.r_[True, se[1:] != se[:-1]])
         # neighbours through interior edges, with "same direction" flag (inconsistent pair)
         nbr = [[] for _ in range(nt)]
