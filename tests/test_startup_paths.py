@@ -1,7 +1,7 @@
 """The start-up shortcuts of issue 16 (the whole ``tongue-sim run`` process) against the plain paths.
 
 * build_model sets each contact target up once, for adjust_to_touch and the contact component
-  (the same target object), and the contact built from a shared target equals one built alone;
+  (the same target object), and the contact built from a shared target equals one built alone.
 """
 import numpy as np
 import pytest
