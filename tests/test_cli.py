@@ -205,3 +205,50 @@ def test_bad_input_below_the_scene_exits_2_naming_the_item(tmp_path):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "triangle" in lines[0] and "lid" in lines[0], p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_fast_exit_after_run_writes_what_the_normal_exit_writes(tmp_path):
+    """``run`` ends by os._exit after its exit handlers and a flush (tongue_fem.cli.entry): the
+    same files, the same numbers and the same printed summary as TONGUE_FEM_FAST_EXIT=0."""
+    outs = {}
+    for mode in ("1", "0"):
+        out = tmp_path / f"fast{mode}"
+        env = dict(os.environ, PYTHONUNBUFFERED="0", TONGUE_FEM_FAST_EXIT=mode)  # stdout block-buffered: the flush matters
+        cmd = [sys.executable, "-m", "tongue_fem.cli", "run", str(CANTILEVER), "-o", str(out), "--duration", "0.01", "-q"]
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+        assert p.returncode == 0, p.stderr
+        outs[mode] = (p, out)
+    (pf, of), (pn, on) = outs["1"], outs["0"]
+    def lines(p, out):  # the summary without its wall time and folder
+        return [ln.replace(str(out), "OUT") for ln in p.stdout.splitlines() if not ln.startswith("time")]
+
+    assert lines(pf, of) == lines(pn, on) and "status        ok" in pf.stdout
+    assert pf.stdout.rstrip().splitlines()[-1].startswith("output")
+    sf, sn = (json.loads((d / "summary.json").read_text()) for d in (of, on))
+    for s in (sf, sn):  # the timings differ from run to run
+        for k in ("wall_time_s", "steps_per_second", "wall_s_per_simulated_s"):
+            s.pop(k)
+        s["output"].pop("wall_time_s")
+    assert json.dumps(sf, sort_keys=True).replace(str(of), "") == json.dumps(sn, sort_keys=True).replace(str(on), "")
+    with np.load(of / "history.npz") as hf, np.load(on / "history.npz") as hn:
+        assert sorted(hf.files) == sorted(hn.files)
+        for k in hf.files:
+            assert np.array_equal(hf[k], hn[k]), k
+
+
+def test_fast_exit_steps_aside_while_another_thread_runs(monkeypatch):
+    import threading
+
+    from tongue_fem import cli
+
+    calls = []
+    monkeypatch.setattr(cli.os, "_exit", lambda rc: calls.append(rc))
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait)
+    t.start()
+    try:
+        cli._fast_exit(0)  # another thread alive: returns, os._exit not called
+    finally:
+        stop.set()
+        t.join()
+    assert calls == []

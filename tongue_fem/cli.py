@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 
@@ -342,5 +343,46 @@ def main(argv=None) -> int:
         return 130
 
 
+FAST_EXIT_ENV = "TONGUE_FEM_FAST_EXIT"
+
+
+def entry() -> None:
+    """The ``tongue-sim`` console script (``[project.scripts]``): ``sys.exit(main())``, except that a
+    ``run`` which returned ends the process by :func:`_fast_exit`.
+
+    When ``run`` has returned, its files are written and closed and its summary is printed; what
+    the interpreter would still do is run the exit handlers and then tear down its modules, which
+    with numba, SciPy and matplotlib loaded takes ~0.3-0.45 s (issue 16: the whole preview run of
+    the ICP Figure 5 scene, min of 8 runs, 2.63 -> 2.19 s wall). ``TONGUE_FEM_FAST_EXIT=0`` keeps
+    the normal exit; so does any other thread still running.
+    """
+    argv = sys.argv[1:]
+    rc = main(argv)
+    if argv[:1] == ["run"] and os.environ.get(FAST_EXIT_ENV, "1").strip().lower() not in ("0", "off", "no", "false"):
+        _fast_exit(rc)
+    sys.exit(rc)
+
+
+def _fast_exit(rc: int) -> None:
+    """Run the exit handlers (atexit: logging's shutdown among them), flush the standard streams
+    and end the process with os._exit(rc), skipping the teardown of the modules. Returns (the
+    caller then exits normally) when another thread is alive, the interpreter has no
+    ``atexit._run_exitfuncs`` or a stream cannot be flushed."""
+    import atexit
+    import threading
+
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if run_exitfuncs is None or threading.active_count() > 1:
+        return
+    run_exitfuncs()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):  # a closed or broken stream: the normal exit reports it
+        return
+    os._exit(int(rc or 0))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
