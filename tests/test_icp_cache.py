@@ -155,3 +155,27 @@ def test_icp_changed_file_misses(icp_dir, tmp_path, monkeypatch):
     b = icp.load_icp(copy)
     assert len(list((tmp_path / "cache").glob("icp-*.npz"))) == 2
     assert b.mesh.nodes[0, 0] == pytest.approx(a.mesh.nodes[0, 0] + 1e-4, abs=1e-12)
+
+
+def test_the_folder_keeps_the_most_recently_used_entries(folder, model, monkeypatch):
+    import os
+    import time
+
+    monkeypatch.setattr(icp_cache, "KEEP_ENTRIES", 3)
+    build, calls = counted(model)
+    src = folder / "src"
+    for i in range(3):  # three keys (parameters), oldest first
+        icp_cache.cached(src, ["a.node"], (1000.0 + i, 25.0), build)
+    cache = folder / "cache"
+    paths = sorted(cache.glob("icp-*.npz"), key=lambda p: p.stat().st_mtime)
+    old = time.time() - 100
+    for j, p in enumerate(paths):  # distinct times, whatever the file system's resolution
+        os.utime(p, (old + j, old + j))
+    first = icp_cache.entry_path(cache, icp_cache.cache_key(src, ["a.node"], (1000.0, 25.0)))
+    assert icp_cache.cached(src, ["a.node"], (1000.0, 25.0), build) is not model  # a hit refreshes it
+    icp_cache.cached(src, ["a.node"], (2000.0, 25.0), build)  # a fourth key: the least recently used goes
+    left = sorted(cache.glob("icp-*.npz"))
+    assert len(left) == 3 and first in left and len(calls) == 4
+    second = icp_cache.entry_path(cache, icp_cache.cache_key(src, ["a.node"], (1001.0, 25.0)))
+    assert second not in left
+    assert icp_cache.prune(cache, keep=1) == 2 and len(list(cache.glob("icp-*.npz"))) == 1

@@ -21,6 +21,8 @@ renamed over the entry (atomic: a reader sees the old entry, the new one or none
 cannot be read, is truncated, fails its checksum or names another key is ignored and rebuilt;
 a cache folder that cannot be written to is ignored (the model is then assembled every time).
 The library never prints: failures are silent by design, the result being the same either way.
+After a new entry is written the folder keeps only the ``KEEP_ENTRIES`` most recently used ones
+(a hit refreshes an entry's time).
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ from .io import anatomy_from_arrays, anatomy_to_arrays
 from .model import Anatomy
 
 CACHE_VERSION = 1
+KEEP_ENTRIES = 8  # entries kept per cache folder, the most recently used (:func:`prune`)
 MAGIC = b"tongue_fem icp cache 1\n"
 ENV = "TONGUE_FEM_CACHE_DIR"
 _OFF = {"", "0", "off", "no", "none", "false"}
@@ -135,6 +138,26 @@ def write_entry(path: Path, key: str, anatomy: Anatomy) -> bool:
         return False
 
 
+def prune(folder: Path, keep: int | None = None) -> int:
+    """Remove all but the ``keep`` most recently used entries of the folder (by modification time,
+    which a hit refreshes); returns how many were removed. Entries of older keys (an edited loader,
+    another version) would otherwise stay forever (~0.4 MB each). A file that cannot be removed
+    (in use, or gone already) is left. keep: default ``KEEP_ENTRIES``."""
+    keep = KEEP_ENTRIES if keep is None else int(keep)
+    try:
+        entries = [(p.stat().st_mtime, p.name, p) for p in Path(folder).glob("icp-*.npz")]
+    except OSError:
+        return 0
+    removed = 0
+    for _, _, p in sorted(entries, reverse=True)[keep:]:
+        try:
+            p.unlink()
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def cached(d: Path, names, params, build) -> Anatomy:
     """``build()``'s Anatomy, from the cache when it holds the entry of this key, else built and
     stored (see the module docstring); ``build`` runs whenever the cache is off or unusable."""
@@ -148,7 +171,12 @@ def cached(d: Path, names, params, build) -> Anatomy:
     path = entry_path(folder, key)
     hit = read_entry(path, key)
     if hit is not None:
+        try:
+            os.utime(path)  # most recently used (prune keeps the newest)
+        except OSError:
+            pass
         return hit
     anatomy = build()
-    write_entry(path, key, anatomy)
+    if write_entry(path, key, anatomy):
+        prune(folder)
     return anatomy
