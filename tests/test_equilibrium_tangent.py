@@ -204,3 +204,28 @@ def test_without_the_cholesky_wheel_superlu_solves(setup, monkeypatch):
     x = lu.solve(b)
     np.testing.assert_allclose(with_chol.solve(b), x, rtol=1e-8, atol=1e-12 * np.abs(x).max())
     np.testing.assert_array_equal(lu.precondition(b), x)
+
+
+def test_the_supernodal_cholesky_solves_as_cholespy_forward_adjoint_and_several_columns(setup, monkeypatch):
+    """The coupled solver on the package's supernodal Cholesky (the backend where the cholespy wheel
+    is absent): J^-1 b, J^-T b and the Woodbury columns as with the default backend. Its LL^T
+    refuses an indefinite S (this perturbed state's S has a negative eigenvalue, which cholespy's
+    LDL^T accepts), and SuperLU then factorises K: the same solves either way."""
+    from tongue_fem.equilibrium import coupled_solver as cs
+    from tongue_fem.integrators.factorisation import BACKEND_ENV
+
+    m, P, s, cmd = setup
+    ev = P.evaluate(s, cmd)
+    Kq, U, W = P.jacobian_parts(s, ev, True)
+    rng = np.random.default_rng(3)
+    b = rng.standard_normal(Kq.shape[0])
+    B = rng.standard_normal((Kq.shape[0], 4))
+    ref = cs.CoupledSolver(Kq, U, W)
+    monkeypatch.setenv(BACKEND_ENV, "supernodal")
+    sn = cs.CoupledSolver(Kq, U, W)
+    assert (sn._chol is not None and sn._chol.backend == "supernodal") or sn._lu is not None
+    for f in ("solve", "solve_transpose"):
+        x = getattr(ref, f)(b)
+        np.testing.assert_allclose(getattr(sn, f)(b), x, rtol=1e-8, atol=1e-12 * np.abs(x).max())
+    X = ref.solve(B)
+    np.testing.assert_allclose(sn.solve(B), X, rtol=1e-8, atol=1e-12 * np.abs(X).max())

@@ -15,7 +15,8 @@ import scipy.sparse as sp
 
 from tongue_fem.build import build_model
 from tongue_fem.integrators import implicit
-from tongue_fem.integrators.factorisation import HAVE_CHOLESKY, Factorisation, is_symmetric
+from tongue_fem.integrators.factorisation import (BACKEND_ENV, HAVE_CHOLESPY, Factorisation, cholesky_backend,
+                                                  is_symmetric)
 from tongue_fem.integrators.rigid import DofMap, rotation_from_vector, skew
 from tongue_fem.model import RigidBody
 
@@ -63,10 +64,14 @@ def _spd(n=60, seed=0):
     return (B @ B.T + sp.eye(n) * 0.1).tocsc(), rng.standard_normal(n)
 
 
-@pytest.mark.skipif(not HAVE_CHOLESKY, reason="the cholespy wheel is not installed")
-def test_cholesky_solves_as_superlu_and_survives_a_pickle():
+@pytest.mark.parametrize("backend", ["cholespy", "supernodal"])
+def test_cholesky_solves_as_superlu_and_survives_a_pickle(backend, monkeypatch):
+    if backend == "cholespy" and not HAVE_CHOLESPY:
+        pytest.skip("the cholespy wheel is not installed")
+    monkeypatch.setenv(BACKEND_ENV, backend)
     A, r = _spd()
     c = Factorisation(A, "cholesky")
+    assert c.backend == backend
     lu = Factorisation(A, "lu")
     assert c.kind == "cholesky" and is_symmetric(A)
     np.testing.assert_allclose(c.solve(r), lu.solve(r), rtol=1e-10)
@@ -75,7 +80,11 @@ def test_cholesky_solves_as_superlu_and_survives_a_pickle():
     assert again.kind == "cholesky"
 
 
-def test_cholesky_falls_back_to_lu_on_an_indefinite_matrix(capfd):
+@pytest.mark.parametrize("backend", ["cholespy", "supernodal"])
+def test_cholesky_falls_back_to_lu_on_an_indefinite_matrix(backend, capfd, monkeypatch):
+    if backend == "cholespy" and not HAVE_CHOLESPY:
+        pytest.skip("the cholespy wheel is not installed")
+    monkeypatch.setenv(BACKEND_ENV, backend)
     A = sp.csc_matrix(np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 3.0]]))
     r = np.array([1.0, 0.0, 1.0])
     f = Factorisation(A, "cholesky")
@@ -109,3 +118,36 @@ def test_backward_euler_predictor_changes_the_step_only_within_the_newton_tolera
     # (the Newton matrix is well conditioned at this step); 1e-6 of it is a generous bound
     assert np.max(np.abs(u_new - u_old)) <= 1e-6 * np.max(np.abs(u_old))
     assert it_new <= it_old
+
+
+def test_cholesky_backend_is_chosen_by_the_environment_and_a_bad_value_is_named(monkeypatch):
+    monkeypatch.delenv(BACKEND_ENV, raising=False)
+    assert cholesky_backend() == ("cholespy" if HAVE_CHOLESPY else "supernodal")
+    monkeypatch.setenv(BACKEND_ENV, "supernodal")
+    assert cholesky_backend() == "supernodal"
+    monkeypatch.setenv(BACKEND_ENV, "chol")
+    with pytest.raises(ValueError, match="TONGUE_FEM_CHOLESKY='chol'"):
+        Factorisation(_spd()[0], "cholesky")  # not swallowed by the fallback to LU
+
+
+def test_without_the_wheel_the_supernodal_backend_runs_a_scene_as_cholespy_does(monkeypatch):
+    """The backward-Euler run of a rigid-ended bar: the same trajectory with either backend (to
+    the solvers' round-off, far below the Newton tolerance)."""
+    if not HAVE_CHOLESPY:
+        pytest.skip("the cholespy wheel is not installed: nothing to compare with")
+    m = _model_with_rigid_end()
+    out = {}
+    for backend in ("cholespy", "supernodal"):
+        monkeypatch.setenv(BACKEND_ENV, backend)
+        integ = implicit.make("backward_euler", m, {"tolerance": 1e-10})
+        s0 = m.initial_state()
+        s1 = s0.copy()
+        c = m.passive_control()
+        for _ in range(12):
+            integ.step(m, s0, s1, c, 0.002)
+            s0, s1 = s1, s0
+        assert s0.memory.integrator.factor.backend == backend
+        out[backend] = s0.x.copy()
+    u = np.abs(out["cholespy"] - m.X).max()
+    assert u > 0
+    np.testing.assert_allclose(out["supernodal"], out["cholespy"], rtol=0, atol=1e-8 * u)

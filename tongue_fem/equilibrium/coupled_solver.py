@@ -15,14 +15,15 @@ quadratic convergence and the adjoint K^T psi = dJ/dx is exact with the same fac
 The factors of K: K is symmetric at an equilibrium and nearly so along Newton's path (the rigid
 regions' geometric block is symmetric only where the forces balance; relative asymmetry 1e-7 to
 1e-10 measured on the paper scenes) and positive definite there. So K's symmetric part
-S = (K + K^T) / 2 is factorised by a sparse Cholesky (cholespy, :mod:`~tongue_fem.integrators.factorisation`;
+S = (K + K^T) / 2 is factorised by a sparse Cholesky (cholespy, else the package's supernodal one:
+:mod:`~tongue_fem.integrators.factorisation`;
 on the ICP tongue a solve takes 0.6 ms against SuperLU's 2.3 ms, the factorisation 0.12 s
 against 0.2 s, one core) when K is symmetric to ``ASYMMETRY_LIMIT`` of its largest entry;
 K^-1 b is then S^-1 b refined on K (x <- x + S^-1 (b - K x)) to ``REFINE_RTOL``, exact as the LU
 solve is (K symmetric: no refinement). GMRES's preconditioner (:meth:`precondition`) takes the
-unrefined S^-1 (a fixed linear map near J^-1 is all it needs). Without the wheel, where S is not
-positive definite or K too far from symmetric, or where the refinement does not contract, SuperLU
-factorises K as before.
+unrefined S^-1 (a fixed linear map near J^-1 is all it needs). Without the wheel the package's
+supernodal Cholesky factorises S (:mod:`tongue_fem.cholesky`); where S is not positive definite or
+K too far from symmetric, or where the refinement does not contract, SuperLU factorises K.
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from ..errors import SimulationError
+from ..cholesky import NotPositiveDefinite
 from ..integrators.factorisation import HAVE_CHOLESKY, _Cholesky
 
 ASYMMETRY_LIMIT = 1e-4  # |K - K^T|_max / |K|_max below which the Cholesky of S is used
@@ -71,7 +73,7 @@ class CoupledSolver:
                     self._chol = _Cholesky(K if asym == 0.0 else ((K + K.T) * 0.5).tocsc())
                     self._asym = asym
                     return
-                except ValueError:  # not positive definite: SuperLU
+                except NotPositiveDefinite:  # SuperLU
                     self._chol = None
         self._lu = self._factorise(K)
 
@@ -98,10 +100,7 @@ class CoupledSolver:
 
     def _s_solve(self, b):
         """S^-1 b (b (n,) or (n, m)) with the Cholesky factors."""
-        b = np.ascontiguousarray(b, dtype=np.float64)
-        out = np.empty_like(b)
-        self._chol._c.solve(b, out)
-        return out
+        return self._chol.solve(b)
 
     def _k_solve(self, b, trans: str = "N"):
         if self.n == 0:

@@ -6,13 +6,23 @@ so a restored run solves with the very same factors.
 
 Kinds
 -----
-* ``"cholesky"``: a sparse Cholesky of a symmetric positive definite matrix (the ``cholespy``
-  wheel: CHOLMOD, simplicial LL^T with nested-dissection ordering). Measured on the ICP tongue's
-  damping operator (n = 2472, 170 k nonzeros, one core): solve 0.31-0.34 ms against 0.63-0.71 ms for
-  SuperLU with its best ordering (MMD on A^T + A, L+U 0.94 M nonzeros); scripts/bench_speed.py
-  repeats the comparison (``--solvers``). Without the wheel, or when the matrix is not positive
-  definite (CHOLMOD refuses it), the factorisation falls back to ``"lu"`` with the same options;
-  ``kind`` then says ``"lu"``.
+* ``"cholesky"``: a sparse Cholesky of a symmetric positive definite matrix, by one of two
+  backends (``TONGUE_FEM_CHOLESKY`` = ``auto`` (default) | ``cholespy`` | ``supernodal``; auto: the
+  first available):
+
+  - the ``cholespy`` wheel (CHOLMOD, LL^T with nested-dissection ordering). Measured on the ICP
+    tongue's damping operator (n = 2472, 170 k nonzeros, one core): solve 0.31-0.34 ms against
+    0.63-0.71 ms for SuperLU with its best ordering (MMD on A^T + A, L+U 0.94 M nonzeros);
+    scripts/bench_speed.py repeats the comparison (``--solvers``);
+  - :mod:`tongue_fem.cholesky`, the package's own supernodal Cholesky in numba (no compiled
+    dependency): on the same operator numeric factor 29-31 ms against cholespy's 54-57 (plus a
+    35 ms analysis once per pattern), solve 0.31-0.35 ms alone but 10-15 % slower than cholespy's
+    inside the time loops (issue 16, README), hence second: what runs where the wheel is absent,
+    instead of SuperLU (twice its solve time).
+
+  When the matrix is not positive definite (CHOLMOD refuses it, the supernodal factor meets a
+  non-positive pivot), the factorisation falls back to ``"lu"`` with the same options; ``kind``
+  then says ``"lu"``. ``backend`` names the Cholesky used.
 * ``"lu"``: SuperLU with ``lu_options``.
 * ``"diagonal"`` (A is diagonal) and ``"identity"`` (n = 0).
 
@@ -27,12 +37,30 @@ import os
 import numpy as np
 import scipy.sparse as sp
 
-try:  # an optional speed-up: SciPy's SuperLU is the fallback (module docstring)
+from ..cholesky import NotPositiveDefinite
+
+try:  # an optional speed-up: the package's supernodal Cholesky is the fallback (module docstring)
     import cholespy as _cholespy
 except ImportError:  # pragma: no cover - exercised where the wheel is absent
     _cholespy = None
 
-HAVE_CHOLESKY = _cholespy is not None
+HAVE_CHOLESPY = _cholespy is not None
+HAVE_CHOLESKY = True  # the supernodal backend is always there (module docstring)
+BACKEND_ENV = "TONGUE_FEM_CHOLESKY"
+
+
+def cholesky_backend() -> str:
+    """The Cholesky backend in use: ``TONGUE_FEM_CHOLESKY`` (auto | cholespy | supernodal), auto
+    being cholespy where the wheel is installed, else supernodal. Raises ValueError naming the
+    variable for another value, or for cholespy without the wheel."""
+    v = os.environ.get(BACKEND_ENV, "auto").strip().lower() or "auto"
+    if v == "auto":
+        return "cholespy" if HAVE_CHOLESPY else "supernodal"
+    if v not in ("cholespy", "supernodal"):
+        raise ValueError(f"{BACKEND_ENV}={v!r}: expected auto, cholespy or supernodal")
+    if v == "cholespy" and not HAVE_CHOLESPY:
+        raise ValueError(f"{BACKEND_ENV}=cholespy, but the cholespy wheel is not installed")
+    return v
 
 
 def is_symmetric(A, rtol: float = 1e-13) -> bool:
@@ -89,26 +117,37 @@ def _quiet_stdio():
 
 
 class _Cholesky:
-    """cholespy's solver (CHOLMOD, simplicial LL^T, nested-dissection ordering) of a symmetric
-    matrix; raises ValueError when A is not positive definite.
+    """The sparse Cholesky of a symmetric matrix by :func:`cholesky_backend` (``backend``); raises
+    NotPositiveDefinite (a ValueError) when A is not positive definite, ValueError naming
+    ``TONGUE_FEM_CHOLESKY`` for a bad value of it. ``solve(r)`` takes r (n,) or (n, m).
 
-    The lower triangle is handed over in CSR form, which cholespy copies into arrays of its own:
-    its CSC input path resizes the caller's arrays in place with ``realloc`` (cholespy 2.2.0,
-    src/cholesky_solver.cpp), which corrupts the heap when they belong to NumPy.
+    cholespy (CHOLMOD): the lower triangle is handed over in CSR form, which cholespy copies into
+    arrays of its own: its CSC input path resizes the caller's arrays in place with ``realloc``
+    (cholespy 2.2.0, src/cholesky_solver.cpp), which corrupts the heap when they belong to NumPy.
     """
 
     def __init__(self, A):
+        self.backend = cholesky_backend()
+        if self.backend == "supernodal":
+            from ..cholesky import SupernodalCholesky
+
+            self._c = SupernodalCholesky(A)  # NotPositiveDefinite is a ValueError
+            self.solve = self._c.solve
+            return
         Lo = sp.tril(A, format="csr")
         n = A.shape[0]
-        with _quiet_stdio():
-            self._c = _cholespy.CholeskySolverD(n, Lo.indptr.astype(np.int32), Lo.indices.astype(np.int32),
-                                                np.ascontiguousarray(Lo.data, dtype=np.float64),
-                                                _cholespy.MatrixType.CSR)
-        self._out = np.empty(n)
+        try:
+            with _quiet_stdio():
+                self._c = _cholespy.CholeskySolverD(n, Lo.indptr.astype(np.int32), Lo.indices.astype(np.int32),
+                                                    np.ascontiguousarray(Lo.data, dtype=np.float64),
+                                                    _cholespy.MatrixType.CSR)
+        except ValueError as exc:  # CHOLMOD refuses a matrix that is not positive definite
+            raise NotPositiveDefinite(str(exc)) from exc
 
     def solve(self, r: np.ndarray) -> np.ndarray:
-        out = np.empty_like(self._out)
-        self._c.solve(np.ascontiguousarray(r, dtype=np.float64), out)
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        out = np.empty_like(r)
+        self._c.solve(r, out)
         return out
 
 
@@ -128,6 +167,7 @@ class Factorisation:
         self.lu_options = dict(lu_options or {})
         self.key = key
         self.rotations = [R.copy() for R in rotations]
+        self.backend = None  # the Cholesky backend of kind "cholesky" (cholesky_backend())
         self._solve = None
         self._factor()
 
@@ -141,9 +181,10 @@ class Factorisation:
             if self.kind == "cholesky":
                 if HAVE_CHOLESKY:
                     try:
-                        self._solve = _Cholesky(self.A).solve
+                        chol = _Cholesky(self.A)
+                        self._solve, self.backend = chol.solve, chol.backend
                         return
-                    except ValueError:  # not positive definite: the LU below
+                    except NotPositiveDefinite:  # not positive definite: the LU below
                         pass
                 self.kind = "lu"
             import scipy.sparse.linalg as spla

@@ -1,0 +1,201 @@
+"""The supernodal Cholesky (tongue_fem.cholesky) against plain NumPy/SciPy references: its kernels
+(elimination tree, postorder, column counts, structures) against dense and scipy computations,
+its factor against numpy.linalg.cholesky of the permuted matrix, its solves against a dense
+solve, and its failure on an indefinite matrix."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from tongue_fem.cholesky import NotPositiveDefinite, SupernodalCholesky, symbolic
+from tongue_fem.cholesky import _kernels as K
+
+
+def _spd(n: int, density: float, seed: int, blocks: int = 1) -> sp.csc_matrix:
+    """A random sparse SPD matrix (a graph Laplacian-like pattern, diagonally dominant), with
+    ``blocks`` x ``blocks`` node blocks like a finite-element matrix."""
+    rng = np.random.default_rng(seed)
+    G = sp.random(n, n, density=density, random_state=rng, format="csr")
+    G = G + G.T
+    if blocks > 1:
+        G = sp.kron(G, np.ones((blocks, blocks)))
+    G = sp.csc_matrix(G)
+    G.data = rng.standard_normal(G.nnz) * 0.1
+    G = (G + G.T) * 0.5
+    N = G.shape[0]
+    A = G + sp.diags(np.abs(G).sum(axis=1).A1 + 1.0 + rng.random(N))
+    A = sp.csc_matrix(A)
+    A.sort_indices()
+    return A
+
+
+def _mesh_matrix(nx: int = 6) -> sp.csc_matrix:
+    """A 3D 7-point Laplacian (nx^3 nodes) with 3 x 3 node blocks: a finite-element-like pattern."""
+    I = sp.identity(nx)
+    T = sp.diags([-np.ones(nx - 1), 2 * np.ones(nx), -np.ones(nx - 1)], [-1, 0, 1])
+    L = sp.kron(sp.kron(T, I), I) + sp.kron(sp.kron(I, T), I) + sp.kron(sp.kron(I, I), T)
+    B = np.array([[2.0, 0.3, 0.1], [0.3, 1.5, 0.2], [0.1, 0.2, 1.0]])
+    A = sp.kron(L, B) + sp.identity(3 * nx ** 3) * 1e-3
+    A = sp.csc_matrix(A)
+    A.sort_indices()
+    return A
+
+
+def _etree_reference(A_dense: np.ndarray) -> np.ndarray:
+    """parent[j] = the row of the first off-diagonal nonzero of column j of the dense Cholesky."""
+    L = np.linalg.cholesky(A_dense)
+    n = len(L)
+    parent = np.full(n, -1)
+    for j in range(n):
+        nz = np.flatnonzero(np.abs(L[j + 1:, j]) > 0)
+        if len(nz):
+            parent[j] = j + 1 + nz[0]
+    return parent
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_etree_and_column_counts_match_the_dense_cholesky(seed):
+    A = _spd(40, 0.06, seed)
+    n = A.shape[0]
+    U = sp.triu(A, format="csc")
+    U.sort_indices()
+    Ap, Ai = U.indptr.astype(np.int64), U.indices.astype(np.int64)
+    parent = K._etree(n, Ap, Ai)
+    np.testing.assert_array_equal(parent, _etree_reference(A.toarray()))
+    counts = K._column_counts(n, Ap, Ai, parent)
+    # structural counts: a symbolic Cholesky of the pattern (|values| > 0 can cancel only by chance)
+    Ld = np.linalg.cholesky(A.toarray())
+    assert np.all(counts >= (np.abs(Ld) > 1e-300).sum(axis=0))
+    Lpat = np.abs(np.linalg.cholesky(sp.csc_matrix((np.abs(A.data) + 1.0, A.indices, A.indptr)).toarray()
+                                     + n * np.eye(n))) > 0
+    np.testing.assert_array_equal(counts, Lpat.sum(axis=0))
+
+
+def test_postorder_numbers_children_before_parents_and_subtrees_contiguously():
+    A = _spd(60, 0.05, 3)
+    U = sp.triu(A, format="csc")
+    n = A.shape[0]
+    parent = K._etree(n, U.indptr.astype(np.int64), U.indices.astype(np.int64))
+    post = K._postorder(n, parent)
+    assert sorted(post.tolist()) == list(range(n))
+    rank = np.empty(n, int)
+    rank[post] = np.arange(n)
+    for j in range(n):
+        if parent[j] >= 0:
+            assert rank[j] < rank[parent[j]]
+    # subtree of each node = a contiguous range of ranks ending at the node
+    size = np.ones(n, int)
+    for j in post:
+        if parent[j] >= 0:
+            size[parent[j]] += size[j]
+    for j in range(n):
+        desc = [i for i in range(n) if _is_ancestor(parent, j, i)]
+        assert sorted(rank[desc].tolist()) == list(range(rank[j] - size[j] + 1, rank[j] + 1))
+
+
+def _is_ancestor(parent, a, i) -> bool:
+    while i != -1:
+        if i == a:
+            return True
+        i = parent[i]
+    return False
+
+
+@pytest.mark.parametrize("make", [lambda: _spd(80, 0.04, 5), lambda: _spd(30, 0.08, 6, blocks=3), _mesh_matrix])
+def test_factor_equals_numpy_cholesky_of_the_permuted_matrix(make):
+    A = make()
+    c = SupernodalCholesky(A)
+    an = c.analysis
+    Ap = A.toarray()[np.ix_(an.perm, an.perm)]
+    Lref = np.linalg.cholesky(Ap)
+    L = np.zeros_like(Lref)
+    for s in range(an.n_supernodes):
+        f, k = an.first[s], an.first[s + 1] - an.first[s]
+        R = an.ri[an.rp[s]:an.rp[s + 1]]
+        panel = c.Lx[an.px[s]:an.px[s + 1]].reshape(k, len(R)).T  # column-major panel
+        for j in range(k):
+            L[R[j:], f + j] = panel[j:, j]
+    np.testing.assert_allclose(L, Lref, rtol=0, atol=1e-12 * np.abs(Lref).max())
+    # the row-major copy holds the same panels
+    for s in range(an.n_supernodes):
+        k, m = an.first[s + 1] - an.first[s], an.rp[s + 1] - an.rp[s]
+        col = c.Lx[an.px[s]:an.px[s + 1]].reshape(k, m).T
+        row = c.LT[an.px[s]:an.px[s + 1]].reshape(m, k)
+        np.testing.assert_array_equal(np.tril(row), np.tril(col))
+
+
+@pytest.mark.parametrize("make", [lambda: _spd(120, 0.03, 7), _mesh_matrix])
+def test_solve_matches_a_dense_solve_for_one_and_several_right_hand_sides(make):
+    A = make()
+    c = SupernodalCholesky(A)
+    rng = np.random.default_rng(0)
+    b = rng.standard_normal(A.shape[0])
+    x = c.solve(b)
+    ref = np.linalg.solve(A.toarray(), b)
+    assert x.shape == b.shape
+    np.testing.assert_allclose(x, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    B = rng.standard_normal((A.shape[0], 3))
+    X = c.solve(B)
+    np.testing.assert_allclose(X, np.linalg.solve(A.toarray(), B), rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(X[:, 0], c.solve(B[:, 0].copy()))
+
+
+def test_only_one_triangle_is_read_and_a_lower_triangle_alone_gives_the_same_bits():
+    A = _mesh_matrix(4)
+    full = SupernodalCholesky(A)
+    b = np.arange(A.shape[0], dtype=float)
+    # the analysis is of the pattern: the full matrix's pattern, so give the same pattern with
+    # the upper copies zeroed where they are not read
+    an = full.analysis
+    upper_copies = an.amap < 0
+    B = A.copy()
+    B.data[upper_copies] = 0.0
+    np.testing.assert_array_equal(SupernodalCholesky(B).solve(b), full.solve(b))
+
+
+def test_the_same_matrix_gives_the_same_bits_and_the_analysis_is_kept_per_pattern():
+    A = _mesh_matrix(5)
+    b = np.sin(np.arange(A.shape[0]))
+    c1, c2 = SupernodalCholesky(A), SupernodalCholesky(A.copy())
+    assert c1.analysis is c2.analysis
+    np.testing.assert_array_equal(c1.solve(b), c2.solve(b))
+    A2 = A.copy()
+    A2.data *= 2.0
+    c3 = SupernodalCholesky(A2)
+    assert c3.analysis is c1.analysis  # same pattern, new values: numeric part only
+    np.testing.assert_allclose(c3.solve(b), 0.5 * c1.solve(b), rtol=1e-12)
+
+
+def test_fill_is_that_of_the_mmd_ordering_and_supernodes_cover_every_column():
+    A = _mesh_matrix(6)
+    an = SupernodalCholesky(A).analysis
+    assert an.first[0] == 0 and an.first[-1] == A.shape[0] and np.all(np.diff(an.first) > 0)
+    assert np.all(an.snode[an.first[:-1]] == np.arange(an.n_supernodes))
+    # relaxed supernodes store few zeros: within 25 % of the exact factor's nonzeros
+    Ap = A.toarray()[np.ix_(an.perm, an.perm)]
+    exact = int((np.abs(np.linalg.cholesky(Ap)) > 0).sum())
+    assert exact <= an.nnz_L <= 1.25 * exact
+    # each structure is sorted and starts with the supernode's columns
+    for s in range(an.n_supernodes):
+        R = an.ri[an.rp[s]:an.rp[s + 1]]
+        k = an.first[s + 1] - an.first[s]
+        np.testing.assert_array_equal(R[:k], np.arange(an.first[s], an.first[s + 1]))
+        assert np.all(np.diff(R) > 0)
+
+
+def test_an_indefinite_matrix_raises_naming_the_pivot_row():
+    A = _mesh_matrix(3).tolil()
+    A[5, 5] = -1.0
+    with pytest.raises(NotPositiveDefinite, match="not positive definite.*row"):
+        SupernodalCholesky(A.tocsc())
+    with pytest.raises(ValueError, match="square"):
+        SupernodalCholesky(sp.csc_matrix(np.ones((2, 3))))
+
+
+def test_pattern_key_tells_patterns_apart():
+    A = _mesh_matrix(3)
+    B = A.tolil()
+    B[0, A.shape[0] - 1] = B[A.shape[0] - 1, 0] = 1e-3
+    assert symbolic.pattern_key(A) == symbolic.pattern_key(A.copy())
+    assert symbolic.pattern_key(A) != symbolic.pattern_key(B.tocsc())
