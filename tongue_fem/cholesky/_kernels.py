@@ -56,15 +56,24 @@ def _etree(n, Ap, Ai):
 
 
 @njit(cache=True)
-def _postorder(n, parent):
-    """A postorder of the forest ``parent`` (children in increasing order, Davis 4.3): post (n,),
-    post[k] = the node numbered k."""
+def _children(parent):
+    """Children lists of the forest ``parent`` (-1 at roots) as linked lists in increasing order:
+    the first child of node j is head[j], the next sibling of node c is nxt[c] (-1: none)."""
+    n = len(parent)
     head = np.full(n, -1, np.int64)
     nxt = np.full(n, -1, np.int64)
     for j in range(n - 1, -1, -1):
         if parent[j] != -1:
             nxt[j] = head[parent[j]]
             head[parent[j]] = j
+    return head, nxt
+
+
+@njit(cache=True)
+def _postorder(n, parent):
+    """A postorder of the forest ``parent`` (children in increasing order, Davis 4.3): post (n,),
+    post[k] = the node numbered k."""
+    head, nxt = _children(parent)
     post = np.empty(n, np.int64)
     stack = np.empty(n, np.int64)
     k = 0
@@ -111,13 +120,7 @@ def _structures(n, Ap, Ai, first, snode, sparent):
     columns of s, the rows of A below them and the rows of the children's structures below their
     own columns (Davis 4.5 by supernodes). Returns (rp, ri): R_s = ri[rp[s]:rp[s + 1]], sorted."""
     ns = len(first) - 1
-    # children lists (children precede their parent in a postorder)
-    head = np.full(ns, -1, np.int64)
-    nxt = np.full(ns, -1, np.int64)
-    for s in range(ns - 1, -1, -1):
-        if sparent[s] != -1:
-            nxt[s] = head[sparent[s]]
-            head[sparent[s]] = s
+    head, nxt = _children(sparent)  # children precede their parent in a postorder
     mark = np.full(n, -1, np.int64)
     # A's lower rows by column: row i of the upper triangle of column j is row j of column i
     cnt = np.zeros(n + 1, np.int64)
