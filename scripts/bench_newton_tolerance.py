@@ -12,8 +12,13 @@ factorisations per step, and the largest nodal distance from the reference over 
 frames (every 10 ms) [mm] and as a fraction of the largest displacement. One thread.
 
     python scripts/bench_newton_tolerance.py [--repeats 3] [--tolerances 1e-9 1e-6 1e-5 1e-4 1e-3]
+                                             [--all-scenes]
 
-Writes scripts/results/bench_newton_tolerance.json (table + the machine's load average).
+--all-scenes runs every paper scene (scenes/paper/*.toml) on the built-in tongue and on the ICP
+tongue at the tightest and loosest tolerances given and the default 1e-6, one row per scene; each
+scene's reference is the tightest tolerance its Newton solves reach (the given one, else 10x looser
+up to 1e-7: contact on faceted targets floors some residuals). Writes scripts/results/bench_newton_tolerance.json (table + the machine's load
+average; --all-scenes: bench_newton_tolerance_scenes.json).
 """
 from __future__ import annotations
 
@@ -39,13 +44,15 @@ def icp_dir() -> Path:
     return Path(env) if env else ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry"
 
 
-def measure(tolerance: float, repeats: int) -> dict:
+def measure(tolerance: float, repeats: int, scene: Path = SCENE, source: str | None = None) -> dict:
     """Loop CPU s per simulated s (min of ``repeats``), Newton counts and the recorded positions
-    (frames, n_nodes, 3) [m] of a 1 s preview run at ``tolerance``."""
+    (frames, n_nodes, 3) [m] of a 1 s preview run of ``scene`` at ``tolerance`` (source: the
+    [mesh] source, default the ICP tongue)."""
     from tongue_fem.build import build_model
     from tongue_fem.simulation import Simulation
 
-    b = build_model(SCENE, [f'mesh.source="icp:{icp_dir()}"', 'time.quality="preview"', f"time.tolerance={tolerance!r}"])
+    source = f"icp:{icp_dir()}" if source is None else source
+    b = build_model(scene, [f'mesh.source="{source}"', 'time.quality="preview"', f"time.tolerance={tolerance!r}"])
     Simulation(b.model, b.integrator, b.settings, duration=0.02).run()  # numba warm-up
     best, sim = np.inf, None
     for _ in range(repeats):
@@ -66,7 +73,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tolerances", type=float, nargs="*", default=[1e-9, 1e-6, 1e-5, 1e-4, 1e-3])
     ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_newton_tolerance.json"))
+    ap.add_argument("--all-scenes", action="store_true", help="every paper scene on both tongues")
     a = ap.parse_args(argv)
+    if a.all_scenes:
+        return all_scenes(a)
     if not (icp_dir() / "tongue.elem").is_file():
         print(f"no ICP model at {icp_dir()} (set TONGUE_FEM_ICP_DIR): nothing to measure")
         return 1
@@ -93,6 +103,63 @@ def main(argv=None) -> int:
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1, default=float) + "\n")
     print("wrote", Path(a.out).relative_to(ROOT) if Path(a.out).is_relative_to(ROOT) else a.out)
+    return 0
+
+
+def all_scenes(a) -> int:
+    """One row per (tongue, paper scene): loop CPU s per s and the largest trajectory difference
+    from the tightest tolerance, at the default 1e-6 and at the loosest tolerance given."""
+    from tongue_fem.errors import SimulationError
+
+    tight, loose = min(a.tolerances), max(a.tolerances)
+    tols = sorted({tight, 1e-6, loose})
+    sources = [("builtin", "builtin:tongue")]
+    if (icp_dir() / "tongue.elem").is_file():
+        sources.append(("icp", f"icp:{icp_dir()}"))
+    rows = []
+    print(f"{'tongue':8s} {'scene':14s} " + " ".join(f"{'CPU s/s ' + format(t, 'g'):>14s}" for t in tols)
+          + " " + " ".join(f"{'diff mm ' + format(t, 'g'):>14s}" for t in tols[1:]))
+    for tongue, source in sources:
+        for scene in sorted((ROOT / "scenes" / "paper").glob("*.toml")):
+            runs, t_ref = {}, tight
+            while True:  # the reference: the tightest tolerance Newton reaches (contact on faceted
+                try:     # targets can floor the residual near 1e-7, tests/test_speed_paths.py)
+                    runs[t_ref] = measure(t_ref, a.repeats, scene, source)
+                    break
+                except SimulationError:
+                    t_ref *= 10.0
+                    if t_ref > 1e-7:
+                        raise
+            failed = {}
+            for t in tols:
+                if t > t_ref:
+                    try:
+                        runs[t] = measure(t, a.repeats, scene, source)
+                    except SimulationError as exc:  # recorded, not fatal: the row says which failed
+                        failed[f"{t:g}"] = str(exc).splitlines()[0]
+            ref = runs[t_ref]
+            motion = float(np.linalg.norm(ref["positions"] - ref["X"][None], axis=2).max())
+            row = {"tongue": tongue, "scene": scene.stem, "reference_tolerance": t_ref,
+                   "largest_displacement_mm": 1e3 * motion}
+            for t, r in runs.items():
+                d = float(np.linalg.norm(r["positions"] - ref["positions"], axis=2).max())
+                row[f"{t:g}"] = {k: v for k, v in r.items() if k not in ("positions", "X")} | {
+                    "max_diff_mm": 1e3 * d, "max_diff_of_motion": d / motion if motion > 0 else 0.0}
+            row["failed"] = failed
+            rows.append(row)
+            cell = lambda t, k, f: format(row[f"{t:g}"][k], f) if f"{t:g}" in row else "-"  # noqa: E731
+            print(f"{tongue:8s} {scene.stem:14s} " + " ".join(f"{cell(t, 'loop_cpu_s_per_s', '.3f'):>14s}" for t in tols)
+                  + " " + " ".join(f"{cell(t, 'max_diff_mm', '.2e'):>14s}" for t in tols[1:])
+                  + ("" if t_ref == tight else f"  (reference at {t_ref:g})")
+                  + "".join(f"  [{t} failed: {m[:90]}]" for t, m in failed.items()), flush=True)
+    out = {"what": "every paper scene, preview (backward Euler 10 ms), 1 s, each scene's own reference at the "
+                   "tightest tolerance", "tolerances": tols, "repeats": a.repeats, "threads": 1,
+           "preview_discretisation_error_mm_cited": PREVIEW_DISCRETISATION_MM,
+           "load_average_at_end": os.getloadavg(), "table": rows}
+    path = Path(a.out).with_name("bench_newton_tolerance_scenes.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1, default=float) + "\n")
+    print("wrote", path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     return 0
 
 
