@@ -41,7 +41,7 @@ from .model import Anatomy
 
 CACHE_VERSION = 1
 KEEP_ENTRIES = 8  # entries kept per cache folder, the most recently used (:func:`prune`)
-MAGIC = b"tongue_fem icp cache 1\n"
+MAGIC = f"tongue_fem icp cache {CACHE_VERSION}\n".encode()
 ENV = "TONGUE_FEM_CACHE_DIR"
 _OFF = {"", "0", "off", "no", "none", "false"}
 _PACKAGE = Path(__file__).resolve().parents[1]

@@ -92,17 +92,22 @@ def analyse(A) -> Analysis:
     return an
 
 
-def _ordering(A) -> np.ndarray:
-    """SuperLU's MMD ordering on A^T + A (step 1), as perm (new -> old), computed on the quotient
-    graph of the column runs with identical patterns (a node's three degrees of freedom: about
-    ten times fewer entries) and expanded run by run. SuperLU's perm_c gives the new position of
-    each column, so the group order is its inverse."""
-    import scipy.sparse.linalg as spla
-
-    n = A.shape[0]
+def _symmetric_pattern(A) -> sp.csc_matrix:
+    """The pattern of A + A^T as a CSC matrix of ones-or-twos, sorted (steps 1 and 2 read it)."""
     P = sp.csc_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
     P = (P + P.T).tocsc()
     P.sort_indices()
+    return P
+
+
+def _ordering(P) -> np.ndarray:
+    """SuperLU's MMD ordering on A^T + A (step 1; P its pattern, :func:`_symmetric_pattern`), as
+    perm (new -> old), computed on the quotient graph of the column runs with identical patterns
+    (a node's three degrees of freedom: about ten times fewer entries) and expanded run by run.
+    SuperLU's perm_c gives the new position of each column, so the group order is its inverse."""
+    import scipy.sparse.linalg as spla
+
+    n = P.shape[0]
     group = K._column_runs(n, P.indptr.astype(np.int64), P.indices.astype(np.int64))
     ng = int(group[-1]) + 1 if n else 0
     G = sp.csc_matrix((np.ones(n), group, np.arange(n + 1)), shape=(ng, n))  # group x column
@@ -116,11 +121,10 @@ def _ordering(A) -> np.ndarray:
     return np.argsort(rank[group], kind="stable").astype(np.int64)
 
 
-def _upper(A, perm):
-    """The upper triangle of A_perm in CSC form, sorted (the kernels' input)."""
-    S = sp.csc_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
-    S = (S + S.T)[perm][:, perm]
-    U = sp.triu(S, format="csc")
+def _upper(P, perm):
+    """The upper triangle of the symmetric pattern P permuted (P[perm][:, perm]) in CSC form,
+    sorted (the kernels' input)."""
+    U = sp.triu(P[perm][:, perm], format="csc")
     U.sort_indices()
     return U.indptr.astype(np.int64), U.indices.astype(np.int64)
 
@@ -164,12 +168,13 @@ def _analyse(A) -> Analysis:
     A = sp.csc_matrix(A)
     A.sort_indices()
     n = A.shape[0]
-    perm0 = _ordering(A)
-    Ap, Ai = _upper(A, perm0)
+    P = _symmetric_pattern(A)
+    perm0 = _ordering(P)
+    Ap, Ai = _upper(P, perm0)
     parent = K._etree(n, Ap, Ai)
     post = K._postorder(n, parent)
     perm = perm0[post]
-    Ap, Ai = _upper(A, perm)
+    Ap, Ai = _upper(P, perm)
     parent = K._etree(n, Ap, Ai)
     count = K._column_counts(n, Ap, Ai, parent)
     first = _supernodes(parent, count)

@@ -37,7 +37,7 @@ import os
 import numpy as np
 import scipy.sparse as sp
 
-from ..cholesky import NotPositiveDefinite
+from ..cholesky import NotPositiveDefinite, SupernodalCholesky
 
 try:  # an optional speed-up: the package's supernodal Cholesky is the fallback (module docstring)
     import cholespy as _cholespy
@@ -129,8 +129,6 @@ class _Cholesky:
     def __init__(self, A):
         self.backend = cholesky_backend()
         if self.backend == "supernodal":
-            from ..cholesky import SupernodalCholesky
-
             self._c = SupernodalCholesky(A)  # NotPositiveDefinite is a ValueError
             self.solve = self._c.solve
             return
