@@ -1,9 +1,12 @@
 """The optimised element kernels (issue 16) against the kernels they replaced (tests/legacy_kernels.py).
 
 Claims, each written before the runs:
-- forces and energies are BITWISE those of the old kernels, for every formulation, on the built-in
-  tongue (coarse and medium), a distorted box and a box whose element count is not a multiple of the
-  8 lanes: the lanes repeat the old operations in the old order;
+- forces and energies agree with those of the old kernels to 1e-14 relative (measured: <= 8e-16), for
+  every formulation, on the built-in tongue (coarse and medium), a distorted box and a box whose element
+  count is not a multiple of the 8 lanes: the lanes repeat the old operations in the old order, except
+  the cube root J^{1/3}, which is no longer libm's cbrt (up to 3.1 ulp) but the vectorised iteration of
+  materials/_kernels.py (at most 1 ulp, tests/test_material_cbrt.py); they were bitwise equal before
+  that change;
 - tangents (analytic material tangent, new contraction order) agree with the old complex-step tangents to
   1e-12 relative to the largest entry (measured: <= 1e-15);
 - the threaded hex8 kernels give the same numbers for 1 and 2 threads (bitwise), forces bitwise the serial
@@ -58,8 +61,8 @@ def test_new_kernels_equal_old(name, ct, fm, mat):
     x, s = _state(X, blk.n_elements, seed=len(name) + len(fm))
     f_old, W_old = legacy_forces(blk, x, s)
     f_new, W_new = blk.internal_forces(x, s)
-    assert W_new == W_old
-    assert np.array_equal(f_new, f_old)
+    assert abs(W_new - W_old) <= 1e-14 * abs(W_old)
+    assert np.abs(f_new - f_old).max() <= 1e-14 * np.abs(f_old).max()
     d_old = legacy_tangent_data(blk, x, s)
     d_new = blk.tangent(x, s).data
     assert np.abs(d_new - d_old).max() <= 1e-12 * np.abs(d_old).max()

@@ -87,11 +87,38 @@ def _cof_lanes(S, n):
         S[O_J + q] = f00 * c00 + f01 * c01 + f02 * c02
 
 
+# cube root on |J| in [1/2, 2]: a cubic least-squares fit of t = |J|^{1/3} (relative error <= 1.8e-3),
+# then one Halley and one Newton step (module :func:`_cbrt_lanes`)
+CBRT_LO, CBRT_HI = 0.5, 2.0
+CBRT_FIT = (0.4955301867386828, 0.7151746503205991, -0.2541720352686648, 0.0439446827727575)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _cbrt_lanes(S, n):
-    """J^{1/3} (real cube root: negative for an inverted point), I1 = |F|^2, J^{-2/3} = J^{1/3} / J, 1/J."""
+    """J^{1/3} (real cube root: negative for an inverted point), I1 = |F|^2, J^{-2/3} = J^{1/3} / J, 1/J.
+
+    The cube root, for |J| in [CBRT_LO, CBRT_HI] (every point of a sane mesh): t0 = the cubic fit
+    CBRT_FIT of a = |J|, one Halley step t1 = t0 (t0^3 + 2a) / (2 t0^3 + a) (error ~1e-9), one Newton
+    step t = t1 - (t1^3 - a) / (3 t1^2) (error below round-off), sign of J. A straight-line lane loop
+    that LLVM vectorises, where the libm cbrt it replaces (issue 16) is a scalar call of ~16 ns, a
+    quarter of a hex8 force. Measured against a long-double reference on 1e6 points of [1/2, 2]:
+    at most 0.96 ulp and correctly rounded at 89 % of them, where libm's cbrt errs by up to 3.1 ulp
+    and is correctly rounded at 56 % (tests/test_material_cbrt.py). Other |J| (0, inverted or
+    collapsed points, inf, nan) take libm's cbrt, as before."""
+    c0, c1, c2, c3 = CBRT_FIT
     for q in range(n):
-        S[O_T + q] = np.cbrt(S[O_J + q])
+        J = S[O_J + q]
+        a = abs(J)
+        t = c0 + a * (c1 + a * (c2 + a * c3))
+        t3 = t * t * t
+        t = t * (t3 + 2.0 * a) / (2.0 * t3 + a)
+        t3 = t * t * t
+        t = t - (t3 - a) / (3.0 * t * t)
+        S[O_T + q] = t if J >= 0.0 else -t
+    for q in range(n):
+        a = abs(S[O_J + q])
+        if not (a >= CBRT_LO and a <= CBRT_HI):
+            S[O_T + q] = np.cbrt(S[O_J + q])
     for q in range(n):
         f00 = S[O_F + q]
         f01 = S[O_F + 8 + q]
