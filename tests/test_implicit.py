@@ -265,7 +265,60 @@ def test_newton_failure_raises_with_the_iteration_log():
         integ.step(m, s0, s1, m.passive_control(), 0.05)
     msg = str(ei.value)
     assert "Newton failed" in msg and "iter  0" in msg and "iter  2" in msg and "|r|/|f|" in msg
-    assert ei.value.step == 1
+    assert "after 4 automatic step cuts to dt = 0.00313 s" in msg  # the default max_step_cuts = 4
+    assert ei.value.step == 1 and ei.value.status == "unstable"
+
+
+def test_a_failed_step_is_taken_again_as_half_steps_exactly():
+    """A step that fails is replaced by two half steps (recursively), which are exactly the steps an
+    integrator given the halved dt would take: here dt = 0.1 fails, 0.05 fails, 0.025 converges, so
+    the step is four steps of 0.025 (three cuts), bit for bit, and keeps its step number and time."""
+    m = _cantilever(div=(4, 2, 2))
+    ctl = m.passive_control()
+
+    class FailsAboveDt(implicit.BackwardEuler):
+        def _step(self, model, s0, s1, control, dt):
+            if dt > 0.03:
+                raise SimulationError("Newton failed (test)", status="unstable", step=s0.step + 1, time=s0.t + dt)
+            super()._step(model, s0, s1, control, dt)
+
+    cut = FailsAboveDt(m, {"tolerance": 1e-10})
+    s0 = m.initial_state()
+    s1 = s0.copy()
+    cut.step(m, s0, s1, ctl, 0.1)
+    ref = implicit.make("backward_euler", m, {"tolerance": 1e-10})
+    r = m.initial_state()
+    for _ in range(4):
+        r1 = r.copy()
+        ref.step(m, r, r1, ctl, 0.025)
+        r = r1
+    assert np.array_equal(s1.x, r.x) and np.array_equal(s1.v, r.v) and np.array_equal(s1.a, r.a)
+    assert s1.dissipated == r.dissipated and s1.work_external == r.work_external
+    assert s1.step == 1 and s1.t == 0.1
+    assert s1.memory.integrator.stats["step_cuts"] == 3
+
+
+def test_step_cuts_rescue_a_real_newton_failure_and_never_touch_converging_steps():
+    """A soft cantilever dropped under gravity with 8 Newton iterations allowed: the 50 ms step fails
+    without cuts and converges with them; a step that converges is the same with and without cuts."""
+    scene = {"mesh": {"source": "builtin:box", "size": [L, 0.01, 0.01], "divisions": [4, 2, 2], "formulation": "fbar"},
+             "material": {"model": "neo_hookean", "c10": 300.0, "bulk_modulus": 3000.0},
+             "fixed": [{"nodes": "x <= 0.0"}], "gravity": {"head": "upright"}}
+    m = build_model(scene).model
+    ctl = m.passive_control()
+    cfg = {"tolerance": 1e-6, "max_iterations": 8}
+    s0 = m.initial_state()
+    with pytest.raises(SimulationError, match="Newton failed"):
+        implicit.make("backward_euler", m, {**cfg, "max_step_cuts": 0}).step(m, s0, s0.copy(), ctl, 0.05)
+    s1 = s0.copy()
+    implicit.make("backward_euler", m, cfg).step(m, s0, s1, ctl, 0.05)
+    assert s1.memory.integrator.stats["step_cuts"] > 0 and s1.step == 1 and s1.t == 0.05
+    assert np.all(np.isfinite(s1.x)) and s1.x[:, 2].min() < m.X[:, 2].min() - 0.005  # it fell
+    a, b = s0.copy(), s0.copy()  # a 5 ms step converges: identical with 0 and 4 cuts allowed
+    s0b = m.initial_state()
+    implicit.make("backward_euler", m, {**cfg, "max_step_cuts": 0}).step(m, s0, a, ctl, 0.005)
+    implicit.make("backward_euler", m, cfg).step(m, s0b, b, ctl, 0.005)
+    assert np.array_equal(a.x, b.x) and b.memory.integrator.stats["step_cuts"] == 0
 
 
 def test_make_rejects_unknown_names_and_rotation_log_inverts_exp():

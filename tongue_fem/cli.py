@@ -69,6 +69,12 @@ def _print_summary(s: dict, directory, out=sys.stdout) -> None:
         w(f"time          {s.get('simulated_time', 0):.4f} s simulated in {s.get('steps')} steps of "
           f"{s.get('dt', 0):.3g} s ({lim}), wall {s.get('wall_time_s', 0):.2f} s\n")
         w(f"displacement  max {1e3 * (s.get('max_displacement_m') or 0):.2f} mm, final {1e3 * (s.get('final_displacement_m') or 0):.2f} mm\n")
+    nw = s.get("newton") or {}
+    if nw:
+        cuts = nw.get("step_cuts", 0)
+        w(f"newton        {nw.get('iterations')} iterations, {nw.get('factorizations')} factorisations"
+          + (f", {cuts} step cut{'s' if cuts > 1 else ''} (a failed step taken again as two half steps)" if cuts else "")
+          + "\n")
     en = s.get("energy") or {}
     if en:
         w("energy [J]    " + ", ".join(f"{k} {v:.3g}" for k, v in en.items() if v is not None) + "\n")

@@ -120,6 +120,10 @@ def summarize(built: Built, sim: Simulation | None, status: str, message: str, w
         "wall_s_per_simulated_s": wall / st.t if st.t > 0 else None,
     })
     memory = st.memory
+    stats = getattr(getattr(memory, "integrator", None), "stats", None)
+    if stats:  # an implicit integrator's Newton counters (step_cuts: failed steps retried as half steps)
+        out["newton"] = {k: stats.get(k, 0) for k in ("iterations", "factorizations", "force_evaluations",
+                                                      "line_search_cuts", "stale_rejections", "step_cuts")}
     for c in m.components:
         if c.name == "contact":
             out["contact"] = c.summary(memory)

@@ -82,6 +82,8 @@ SECTIONS: dict = {
         Key("tolerance", "float", 1e-6, "", "implicit: Newton tolerance on the relative residual", gt=0.0),
         Key("increment_tolerance", "float", 1e-8, "m", "implicit: a stalled Newton solve (residual ratio > 0.5) is also converged when the largest nodal increment is below this and |r|/|f| < 100 x tolerance", gt=0.0),
         Key("max_iterations", "int", 25, "", "implicit: Newton iterations per step", min=1),
+        Key("max_step_cuts", "int", 4, "", "implicit dynamics: a step whose Newton solve fails is taken again as two "
+            "half steps, down to dt / 2^max_step_cuts (0: fail at once); converging steps are never cut", min=0),
         Key("load_steps", "int", 10, "", "static: load increments", min=1),
         Key("newton", "str", None, doc="implicit: modified (reuse the factorisation while it contracts; dynamics default) | full (static default)",
             choices=("modified", "full")),

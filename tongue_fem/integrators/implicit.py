@@ -102,7 +102,35 @@ class _Dynamic(ImplicitBase):
         return 1.0, 0.0
 
     def step(self, model, state_in, state_out, control, dt: float) -> None:
-        """Advance (x, v, a)(t_n) in ``state_in`` by ``dt`` [s] into ``state_out`` (t_n+1)."""
+        """Advance (x, v, a)(t_n) in ``state_in`` by ``dt`` [s] into ``state_out`` (t_n+1).
+
+        When Newton fails (a SimulationError of status "unstable"), the step is taken again as two
+        steps of dt / 2 with the same control (the control is held over a step in any case), and so
+        on down to dt / 2^max_step_cuts; the last failure is raised, naming the cuts. A step that
+        converges is never cut, so runs that converge give the same numbers as without cuts. The
+        run memory counts the cut steps (``stats["step_cuts"]``)."""
+        self._cut_step(model, state_in, state_out, control, dt, 0)
+
+    def _cut_step(self, model, s0, s1, control, dt: float, depth: int) -> None:
+        try:
+            self._step(model, s0, s1, control, dt)
+            return
+        except SimulationError as exc:
+            if exc.status != "unstable" or depth >= self.max_step_cuts:
+                if depth:
+                    exc.args = (f"{exc.args[0]}\n(after {depth} automatic step cut{'s' if depth > 1 else ''} "
+                                f"to dt = {dt:.3g} s)",) + exc.args[1:]
+                raise
+        stats = memory_of(s0).integrator_entry(self).stats
+        stats["step_cuts"] = stats.get("step_cuts", 0) + 1  # (a memory restored from an older checkpoint)
+        mid = s0.copy()
+        self._cut_step(model, s0, mid, control, 0.5 * dt, depth + 1)
+        mid.step = s0.step  # both halves belong to step s0.step + 1 (also in their error messages)
+        self._cut_step(model, mid, s1, control, 0.5 * dt, depth + 1)
+        s1.t = s0.t + dt  # the uncut step's time (no round-off drift from t + dt/2 + dt/2)
+
+    def _step(self, model, state_in, state_out, control, dt: float) -> None:
+        """One step of ``dt`` [s] (see :meth:`step`)."""
         s0, s1 = state_in, state_out
         if s1.x is s0.x:
             raise ValueError("state_out must not share arrays with state_in")

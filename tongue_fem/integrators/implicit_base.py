@@ -62,7 +62,7 @@ class ImplicitBase:
     ----------
     model : Model
     time_cfg : the scene's [time] table (tolerance, increment_tolerance, max_iterations,
-        load_steps, newton, contraction, safety, dt, default_dt, hht_alpha, newmark_beta,
+        max_step_cuts, load_steps, newton, contraction, safety, dt, default_dt, hht_alpha, newmark_beta,
         newmark_gamma); keywords override it
     damping : Damping or None (default: built from the model, assembling K0 when beta > 0)
     """
@@ -95,6 +95,9 @@ class ImplicitBase:
             force_floor=1e-10 * 9.81 * float(model.mass.sum()),
             length=float(np.max(X.max(0) - X.min(0))) if len(X) else 1.0)
         self.load_steps = int(tc.get("load_steps", 10))
+        self.max_step_cuts = int(tc.get("max_step_cuts", 4))
+        if self.max_step_cuts < 0:
+            raise ValueError(f"max_step_cuts must be >= 0, got {self.max_step_cuts}")
         self.safety = float(tc.get("safety", 0.9))
         dt = tc.get("dt", "auto")
         self.default_dt = float(dt) if isinstance(dt, (int, float)) and not isinstance(dt, bool) else \

@@ -78,7 +78,7 @@ class NewtonLog:
 
 def new_stats() -> dict:
     return {"steps": 0, "iterations": 0, "factorizations": 0, "force_evaluations": 0, "line_search_cuts": 0,
-            "stale_rejections": 0, "time_factorize": 0.0, "time_tangent": 0.0}
+            "stale_rejections": 0, "step_cuts": 0, "time_factorize": 0.0, "time_tangent": 0.0}
 
 
 @dataclass
