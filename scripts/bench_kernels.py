@@ -55,8 +55,9 @@ from tongue_fem.elements import ElementBlock  # noqa: E402
 from tongue_fem.materials import Yeoh  # noqa: E402
 from tongue_fem.mesh.generators import box_mesh  # noqa: E402
 
-# Arithmetic operations (add, mul, sub, div; cbrt counted as 1) per element, counted by hand for c01 = 0.
-# Forces: the new kernels do exactly the old operations (bitwise the same results), so one count serves
+# Arithmetic operations (add, mul, sub, div; cbrt counted as 1, though its iteration takes ~20) per element,
+# counted by hand for c01 = 0.
+# Forces: the new kernels do the old operations (the same results but for the cube root's last bit), so one count serves
 # both: Yeoh P (with U) ~106, without U ~98; F from k nodes 18 k; stress scatter 21 k.
 FLOPS_FORCE = {
     "hex8/full": 8 * (144 + 106 + 168 + 3),

@@ -9,8 +9,9 @@ Gauss weight x det(dX/dxi) [m^3]; scale (ne,) energy factor s; prm = Yeoh.params
 The material law is evaluated at NL = 8 lanes at a time (materials/_kernels.py): the 8 Gauss points of a
 hex8, or 8 consecutive one-point elements (tet4, reduced hex8). Every lane repeats the operations of the
 one-point code of the pre-issue-16 kernels in the same order (sums over nodes and Gauss points in index
-order, the node scatter in element order), so forces and energies are bitwise those of
-tests/legacy_kernels.py.
+order, the node scatter in element order), so forces and energies are those of
+tests/legacy_kernels.py but for the cube root J^(1/3) (materials/_kernels.py: no longer libm's; within
+1 ulp, the forces within 8e-16 relative; bitwise before that change).
 
 Parallel variants (suffix _par, numba parallel=True): the element loop runs over threads and writes
 each element's nodal forces and energy into per-element buffers fe (ne, k, 3), We (ne,); the scatter into

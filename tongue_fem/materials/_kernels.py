@@ -31,7 +31,8 @@ of row r of a (9, NL) block at S[O + NL r + q]): _cof_lanes, _cbrt_lanes, then _
 _coeffs_lanes. Each stage is a loop over the lanes with a straight-line body, which LLVM vectorises
 (error_model="numpy": a division does not test for a zero divisor, so J = 0 gives inf, not
 ZeroDivisionError); every lane does exactly the operations, in the same order, of the one-point code it
-replaced, so the results are bitwise those of the pre-issue-16 kernels (tests/test_kernels_unchanged.py).
+replaced, so the results are those of the pre-issue-16 kernels (tests/test_kernels_unchanged.py): bitwise
+but for the cube root of _cbrt_lanes (not libm's since round 4 of issue 16: <= 1 ulp, forces within 8e-16).
 """
 from __future__ import annotations
 
