@@ -314,6 +314,12 @@ def test_step_cuts_rescue_a_real_newton_failure_and_never_touch_converging_steps
     implicit.make("backward_euler", m, cfg).step(m, s0, s1, ctl, 0.05)
     assert s1.memory.integrator.stats["step_cuts"] > 0 and s1.step == 1 and s1.t == 0.05
     assert np.all(np.isfinite(s1.x)) and s1.x[:, 2].min() < m.X[:, 2].min() - 0.005  # it fell
+    # through a Simulation: the cut steps keep the run's steps, frame times and summary counters
+    b = build_model({**scene, "time": {"integrator": "backward_euler", "dt": 0.05, **cfg}, "output": {"every": 0.05}})
+    sim = Simulation(b.model, b.integrator, b.settings, duration=0.1).run()
+    assert sim.steps_taken == 2 and sim.state.t == 0.1 and sim.state.step == 2
+    assert list(sim.history["time"]) == [0.0, 0.05, 0.1]
+    assert sim.state.memory.integrator.stats["step_cuts"] > 0
     a, b = s0.copy(), s0.copy()  # a 5 ms step converges: identical with 0 and 4 cuts allowed
     s0b = m.initial_state()
     implicit.make("backward_euler", m, {**cfg, "max_step_cuts": 0}).step(m, s0, a, ctl, 0.005)

@@ -121,13 +121,17 @@ class _Dynamic(ImplicitBase):
                     exc.args = (f"{exc.args[0]}\n(after {depth} automatic step cut{'s' if depth > 1 else ''} "
                                 f"to dt = {dt:.3g} s)",) + exc.args[1:]
                 raise
-        stats = memory_of(s0).integrator_entry(self).stats
-        stats["step_cuts"] = stats.get("step_cuts", 0) + 1  # (a memory restored from an older checkpoint)
+        mem = memory_of(s0).integrator_entry(self)
+        mem.stats["step_cuts"] = mem.stats.get("step_cuts", 0) + 1  # (a memory restored from an older checkpoint)
         mid = s0.copy()
         self._cut_step(model, s0, mid, control, 0.5 * dt, depth + 1)
         mid.step = s0.step  # both halves belong to step s0.step + 1 (also in their error messages)
         self._cut_step(model, mid, s1, control, 0.5 * dt, depth + 1)
-        s1.t = s0.t + dt  # the uncut step's time (no round-off drift from t + dt/2 + dt/2)
+        # the uncut step's end time (t + dt/2 + dt/2 may differ from t + dt in the last bit), also
+        # where the memory keeps it for the next step
+        s1.t = mem.t_end = s0.t + dt
+        if mem.energies:
+            mem.energies["time"] = s1.t
 
     def _step(self, model, state_in, state_out, control, dt: float) -> None:
         """One step of ``dt`` [s] (see :meth:`step`)."""
