@@ -72,7 +72,8 @@ def _print_summary(s: dict, directory, out=sys.stdout) -> None:
     nw = s.get("newton") or {}
     if nw:
         cuts = nw.get("step_cuts", 0)
-        w(f"newton        {nw.get('iterations')} iterations, {nw.get('factorizations')} factorisations"
+        it, nf = nw.get("iterations", 0), nw.get("factorizations", 0)
+        w(f"newton        {it} iteration{'s' if it != 1 else ''}, {nf} factorisation{'s' if nf != 1 else ''}"
           + (f", {cuts} step cut{'s' if cuts > 1 else ''} (a failed step taken again as two half steps)" if cuts else "")
           + "\n")
     en = s.get("energy") or {}
