@@ -252,3 +252,24 @@ def test_fast_exit_steps_aside_while_another_thread_runs(monkeypatch):
         stop.set()
         t.join()
     assert calls == []
+
+
+def test_summary_prints_the_newton_counters_and_step_cuts_only_when_there_are_some():
+    import io
+
+    from tongue_fem.cli import _print_summary
+
+    base = {"status": "ok", "message": "", "n_nodes": 10, "n_elements": {"hex8": 1}, "mass_kg": 0.001,
+            "steps": 3, "integrator": "backward_euler", "simulated_time": 0.03, "dt": 0.01, "wall_time_s": 0.1,
+            "max_displacement_m": 0.0, "final_displacement_m": 0.0}
+    lines = {}
+    for cuts in (0, 1, 2):
+        out = io.StringIO()
+        _print_summary({**base, "newton": {"iterations": 1, "factorizations": 2, "step_cuts": cuts}}, "d", out)
+        lines[cuts] = [ln for ln in out.getvalue().splitlines() if ln.startswith("newton")]
+    assert lines[0] == ["newton        1 iteration, 2 factorisations"]
+    assert lines[1][0].endswith("1 step cut (a failed step taken again as two half steps)")
+    assert "2 step cuts" in lines[2][0]
+    out = io.StringIO()
+    _print_summary({**base, "integrator": "central_difference"}, "d", out)  # explicit: no Newton line
+    assert "newton" not in out.getvalue()
