@@ -10,7 +10,10 @@ The material tangent A = dP/dF is never formed: its 7 coefficients on F, G = cof
 (_point_stiffness), on the upper block triangle b >= a only; the lower triangle is its transpose at the
 scatter (the element matrix is exactly symmetric). Replaces the complex-step material tangent and the
 dense B^T A B of the pre-issue-16 kernels (tests/legacy_kernels.py): same matrix to ~1e-15 relative,
-different rounding (tests/test_kernels_unchanged.py records the difference).
+different rounding (tests/test_kernels_unchanged.py records the difference). J^(1/3) comes from
+materials/_kernels.py's _cbrt_lanes, inlined here as in the force kernels (a vectorised iteration since
+round 4 of issue 16; numba's cache of this file is invalidated only by an edit of this file, which is
+why this sentence names it: a cache compiled with the older libm cube root is not reused).
 
 Parallel variant (_tangent_hex8_par): the elements by colour (no two of a colour share a node), each
 colour's elements over threads, each scattering its own matrix: every entry receives its element
