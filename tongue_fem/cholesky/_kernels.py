@@ -16,6 +16,35 @@ from numba import njit
 
 
 @njit(cache=True)
+def _column_of(n, Cp):
+    """The column of each stored entry of a CSC matrix with column pointers Cp (Cp[n],) int64."""
+    colof = np.empty(Cp[n], np.int64)
+    for j in range(n):
+        for q in range(Cp[j], Cp[j + 1]):
+            colof[q] = j
+    return colof
+
+
+@njit(cache=True)
+def _bucket(keys, nb):
+    """Stable counting sort of the indices q by keys[q] in [0, nb) (keys < 0: left out): returns
+    (ptr (nb + 1,), order), the indices with key b being order[ptr[b]:ptr[b + 1]], ascending."""
+    cnt = np.zeros(nb + 1, np.int64)
+    for q in range(len(keys)):
+        if keys[q] >= 0:
+            cnt[keys[q] + 1] += 1
+    ptr = np.cumsum(cnt)
+    order = np.empty(ptr[nb], np.int64)
+    fill = ptr[:nb].copy()
+    for q in range(len(keys)):
+        b = keys[q]
+        if b >= 0:
+            order[fill[b]] = q
+            fill[b] += 1
+    return ptr, order
+
+
+@njit(cache=True)
 def _column_runs(n, Ap, Ai):
     """Group of each column: runs of consecutive columns with identical row patterns (the degrees
     of freedom of one node of a finite-element matrix) share a group. Returns (n,) int64 group ids,
@@ -114,6 +143,17 @@ def _column_counts(n, Ap, Ai, parent):
     return count
 
 
+@njit(cache=True, inline="always")
+def _add_rows(rows, s, mark, buf, m):
+    """Append to buf[m:] the rows not yet marked for supernode s, marking them; returns the new m."""
+    for i in rows:
+        if mark[i] != s:
+            mark[i] = s
+            buf[m] = i
+            m += 1
+    return m
+
+
 @njit(cache=True)
 def _structures(n, Ap, Ai, first, snode, sparent):
     """Row structures R_s of the supernodes (postordered, columns [first[s], first[s+1])): the
@@ -123,18 +163,9 @@ def _structures(n, Ap, Ai, first, snode, sparent):
     head, nxt = _children(sparent)  # children precede their parent in a postorder
     mark = np.full(n, -1, np.int64)
     # A's lower rows by column: row i of the upper triangle of column j is row j of column i
-    cnt = np.zeros(n + 1, np.int64)
-    for j in range(n):
-        for p in range(Ap[j], Ap[j + 1]):
-            cnt[Ai[p] + 1] += 1
-    lp = np.cumsum(cnt)
-    li = np.empty(lp[n], np.int64)
-    fill = lp[:n].copy()
-    for j in range(n):
-        for p in range(Ap[j], Ap[j + 1]):
-            i = Ai[p]
-            li[fill[i]] = j  # column i of the lower triangle holds row j >= i
-            fill[i] += 1
+    # (entries bucketed by their row, in column order: column i of the lower triangle, rows j >= i)
+    lp, by_row = _bucket(Ai[:Ap[n]], n)
+    li = _column_of(n, Ap)[by_row]
     sizes = np.empty(ns, np.int64)
     buf = np.empty(n, np.int64)
     chunks = []
@@ -146,22 +177,10 @@ def _structures(n, Ap, Ai, first, snode, sparent):
             buf[m] = j
             m += 1
         for j in range(f, l):
-            for p in range(lp[j], lp[j + 1]):
-                i = li[p]
-                if mark[i] != s:
-                    mark[i] = s
-                    buf[m] = i
-                    m += 1
+            m = _add_rows(li[lp[j]:lp[j + 1]], s, mark, buf, m)
         c = head[s]
         while c != -1:
-            kc = first[c + 1] - first[c]
-            rc = chunks[c]
-            for q in range(kc, len(rc)):
-                i = rc[q]
-                if mark[i] != s:
-                    mark[i] = s
-                    buf[m] = i
-                    m += 1
+            m = _add_rows(chunks[c][first[c + 1] - first[c]:], s, mark, buf, m)  # below the child's columns
             c = nxt[c]
         r = np.sort(buf[:m])
         chunks.append(r)
@@ -183,28 +202,15 @@ def _assembly_map(n, Cp, Ci, iperm, first, snode, rp, ri, px):
     rowpos = np.full(n, -1, np.int64)
     nnz = Cp[n]
     amap = np.full(nnz, -1, np.int64)
-    # entries grouped by the supernode of their permuted column
+    colof = _column_of(n, Cp)
+    # entries on or below the permuted diagonal, grouped by the supernode of their permuted column
     ns = len(first) - 1
-    cnt = np.zeros(ns + 1, np.int64)
-    for j in range(n):
-        for q in range(Cp[j], Cp[j + 1]):
-            a, b = iperm[Ci[q]], iperm[j]
-            if a >= b:
-                cnt[snode[b] + 1] += 1
-    start = np.cumsum(cnt)
-    order = np.empty(start[ns], np.int64)
-    fill = start[:ns].copy()
-    for j in range(n):
-        for q in range(Cp[j], Cp[j + 1]):
-            a, b = iperm[Ci[q]], iperm[j]
-            if a >= b:
-                s = snode[b]
-                order[fill[s]] = q
-                fill[s] += 1
-    colof = np.empty(nnz, np.int64)
-    for j in range(n):
-        for q in range(Cp[j], Cp[j + 1]):
-            colof[q] = j
+    key = np.full(nnz, -1, np.int64)
+    for q in range(nnz):
+        a, b = iperm[Ci[q]], iperm[colof[q]]
+        if a >= b:
+            key[q] = snode[b]
+    start, order = _bucket(key, ns)
     for s in range(ns):
         m = rp[s + 1] - rp[s]
         for t in range(m):
