@@ -254,6 +254,36 @@ def test_fast_exit_steps_aside_while_another_thread_runs(monkeypatch):
     assert calls == []
 
 
+
+def test_fast_exit_with_a_broken_stream_leaves_the_exit_handlers_to_the_normal_exit(monkeypatch):
+    """A stream that cannot be flushed: _fast_exit returns before running the exit handlers (the
+    normal exit then runs them, once); a flush failing only after them gives status 120."""
+    import atexit
+
+    from tongue_fem import cli
+
+    class Broken:
+        def flush(self):
+            raise OSError("broken pipe")
+
+    calls, ran = [], []
+    monkeypatch.setattr(cli.os, "_exit", lambda rc: calls.append(rc))
+    monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: ran.append(1))
+    monkeypatch.setattr(cli.sys, "stdout", Broken())
+    cli._fast_exit(0)
+    assert calls == [] and ran == []
+    flushes = []
+
+    class BreaksLater:
+        def flush(self):
+            flushes.append(1)
+            if ran:
+                raise OSError("broken pipe")
+
+    monkeypatch.setattr(cli.sys, "stdout", BreaksLater())
+    cli._fast_exit(0)
+    assert ran == [1] and calls == [120]
+
 def test_summary_prints_the_newton_counters_and_step_cuts_only_when_there_are_some():
     import io
 

@@ -370,25 +370,35 @@ def entry() -> None:
     sys.exit(rc)
 
 
+def _flush_streams() -> bool:
+    """Flush stdout and stderr; False when one is closed or broken."""
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def _fast_exit(rc: int) -> None:
     """Run the exit handlers (atexit: logging's shutdown among them), flush the standard streams
     and end the process with os._exit(rc), skipping the teardown of the modules. Returns (the
     caller then exits normally) when another thread is alive, the interpreter has no
-    ``atexit._run_exitfuncs`` or a stream cannot be flushed."""
+    ``atexit._run_exitfuncs`` or a stream cannot be flushed: the streams are flushed before the
+    handlers run, so that the normal exit never runs them a second time. When the flush after
+    the handlers (of what they wrote) fails, the status is 120, as the interpreter's own exit gives."""
     import atexit
     import threading
 
     run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
     if run_exitfuncs is None or threading.active_count() > 1:
         return
-    run_exitfuncs()
-    try:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                stream.flush()
-    except (OSError, ValueError):  # a closed or broken stream: the normal exit reports it
+    if not _flush_streams():  # a closed or broken stream: the normal exit reports it
         return
-    os._exit(int(rc or 0))
+    run_exitfuncs()
+    ok = _flush_streams()
+    os._exit(int(rc or 0) if ok else 120)
 
 
 if __name__ == "__main__":
