@@ -117,12 +117,76 @@ def test_factor_equals_numpy_cholesky_of_the_permuted_matrix(make):
         for j in range(k):
             L[R[j:], f + j] = panel[j:, j]
     np.testing.assert_allclose(L, Lref, rtol=0, atol=1e-12 * np.abs(Lref).max())
-    # the row-major copy holds the same panels
+
+
+def _column_by_column(A, an) -> np.ndarray:
+    """The panels of A's factor by the plain loop the blocked kernel reorganises (right-looking by
+    supernodes, column by column: each entry's updates subtracted one by one in ascending column
+    order, each ancestor entry's update summed over the panel's columns from 0 and then
+    subtracted), in Python: the reference of the blocked kernel's bits."""
+    Lx = np.zeros(int(an.px[-1]))
+    for q in range(A.nnz):
+        if an.amap[q] >= 0:
+            Lx[an.amap[q]] += A.data[q]
+    rowpos = np.full(an.n, -1)
     for s in range(an.n_supernodes):
-        k, m = an.first[s + 1] - an.first[s], an.rp[s + 1] - an.rp[s]
-        col = c.Lx[an.px[s]:an.px[s + 1]].reshape(k, m).T
-        row = c.LT[an.px[s]:an.px[s + 1]].reshape(m, k)
-        np.testing.assert_array_equal(np.tril(row), np.tril(col))
+        k, base = int(an.first[s + 1] - an.first[s]), int(an.px[s])
+        R = an.ri[an.rp[s]:an.rp[s + 1]]
+        m = len(R)
+        P = Lx[base:base + m * k]  # a view: column j is P[j * m:(j + 1) * m]
+        for j in range(k):
+            d = np.sqrt(P[j * m + j])
+            P[j * m + j] = d
+            for i in range(j + 1, m):
+                P[j * m + i] /= d
+            for jj in range(j + 1, k):
+                w = P[j * m + jj]
+                for i in range(jj, m):
+                    P[jj * m + i] -= P[j * m + i] * w
+        for a in range(k, m):
+            c = R[a]
+            t = an.snode[c]
+            Rt = an.ri[an.rp[t]:an.rp[t + 1]]
+            rowpos[Rt] = np.arange(len(Rt))
+            o = int(an.px[t] + (c - an.first[t]) * len(Rt))
+            for i in range(a, m):
+                u = 0.0
+                for p in range(k):
+                    u += P[p * m + i] * P[p * m + a]
+                Lx[o + rowpos[R[i]]] -= u
+    return Lx
+
+
+@pytest.mark.parametrize("make", [lambda: _spd(60, 0.05, 3), lambda: _mesh_matrix(4)])
+def test_the_blocked_factorisation_has_the_bits_of_the_column_by_column_loop(make):
+    A = make()
+    c = SupernodalCholesky(A)
+    assert max(np.diff(c.analysis.first)) >= 8  # supernodes wide enough for the blocks of four
+    np.testing.assert_array_equal(c.Lx, _column_by_column(A, c.analysis))
+
+
+def test_node_blocks_give_one_analysis_whatever_exact_zeros_are_dropped():
+    """Two matrices of one node-block pattern, one missing an entry of a block (an exact zero
+    SciPy dropped), share the analysis of the closed pattern; their factors are the same bits."""
+    A = _mesh_matrix(4)
+    n = A.shape[0]
+    groups = np.arange(n) // 3
+    cols = np.repeat(np.arange(n), np.diff(A.indptr))
+    pair = ((A.indices == 1) & (cols == 4)) | ((A.indices == 4) & (cols == 1))
+    assert pair.sum() == 2  # dofs 1 and 4: an off-diagonal pair of the block of nodes 0 and 1
+    Ab = A.copy()
+    Ab.data[pair] = 0.0  # the same values, the pair an explicit zero
+    B = Ab.copy()
+    B.eliminate_zeros()  # ... and dropped
+    assert B.nnz == A.nnz - 2
+    ca, cb = SupernodalCholesky(A, groups), SupernodalCholesky(B, groups)
+    assert ca.analysis.perm is cb.analysis.perm and ca.analysis.ri is cb.analysis.ri
+    assert len(cb.analysis.amap) == B.nnz
+    np.testing.assert_array_equal(cb.Lx, SupernodalCholesky(Ab, groups).Lx)
+    b = np.cos(np.arange(n))
+    np.testing.assert_allclose(cb.solve(b), np.linalg.solve(B.toarray(), b), rtol=1e-10)
+    with pytest.raises(ValueError, match="groups"):
+        SupernodalCholesky(A, groups[:-1])
 
 
 @pytest.mark.parametrize("make", [lambda: _spd(120, 0.03, 7), _mesh_matrix])

@@ -45,6 +45,81 @@ def _bucket(keys, nb):
 
 
 @njit(cache=True)
+def _permuted_upper(n, Pp, Pi, perm, iperm):
+    """The upper triangle of a symmetric pattern (Pp, Pi: CSC, both triangles) permuted, P[perm][:,
+    perm] (iperm the inverse of perm): (Up, Ui) CSC with sorted rows, by two stable counting sorts
+    (the lower triangle bucketed by row while the new columns run in order, then by column)."""
+    cnt = np.zeros(n + 1, np.int64)
+    for q in range(Pp[n]):
+        cnt[iperm[Pi[q]] + 1] += 1  # an upper bound of each new row's entries
+    rp = np.cumsum(cnt)
+    cols = np.empty(rp[n], np.int64)
+    fill = rp[:n].copy()
+    for b in range(n):  # new columns in order: each row's columns come out ascending
+        j = perm[b]
+        for q in range(Pp[j], Pp[j + 1]):
+            a = iperm[Pi[q]]
+            if a <= b:
+                cols[fill[a]] = b
+                fill[a] += 1
+    cnt[:] = 0
+    for a in range(n):
+        for e in range(rp[a], fill[a]):
+            cnt[cols[e] + 1] += 1
+    Up = np.cumsum(cnt)
+    Ui = np.empty(Up[n], np.int64)
+    put = Up[:n].copy()
+    for a in range(n):  # rows in order: each column's rows come out ascending
+        for e in range(rp[a], fill[a]):
+            b = cols[e]
+            Ui[put[b]] = a
+            put[b] += 1
+    return Up, Ui
+
+
+@njit(cache=True)
+def _block_closure(n, Ap, Ai, g, ng):
+    """The pattern of the CSC pattern (Ap, Ai) closed under node blocks: g (n,) the group of each
+    row/column in [0, ng); entry (i, j) for every i of group a and j of group b where some entry
+    of A lies in block (a, b). Returns (Cp, Ci) CSC, rows sorted in each column."""
+    gp, members = _bucket(g, ng)  # the members of group a: members[gp[a]:gp[a + 1]], ascending
+    mark = np.full(ng, -1, np.int64)
+    blocks = np.empty(ng, np.int64)
+    cnt = np.zeros(n + 1, np.int64)
+    rows_of = []  # per group b: the rows of each of its columns
+    for b in range(ng):
+        nb = 0
+        for e in range(gp[b], gp[b + 1]):
+            j = members[e]
+            for q in range(Ap[j], Ap[j + 1]):
+                a = g[Ai[q]]
+                if mark[a] != b:
+                    mark[a] = b
+                    blocks[nb] = a
+                    nb += 1
+        m = 0
+        for t in range(nb):
+            m += gp[blocks[t] + 1] - gp[blocks[t]]
+        rows = np.empty(m, np.int64)
+        m = 0
+        for t in range(nb):
+            a = blocks[t]
+            for e in range(gp[a], gp[a + 1]):
+                rows[m] = members[e]
+                m += 1
+        rows_of.append(np.sort(rows))
+        for e in range(gp[b], gp[b + 1]):
+            cnt[members[e] + 1] = m
+    Cp = np.cumsum(cnt)
+    Ci = np.empty(Cp[n], np.int64)
+    for b in range(ng):
+        for e in range(gp[b], gp[b + 1]):
+            j = members[e]
+            Ci[Cp[j]:Cp[j + 1]] = rows_of[b]
+    return Cp, Ci
+
+
+@njit(cache=True)
 def _column_runs(n, Ap, Ai):
     """Group of each column: runs of consecutive columns with identical row patterns (the degrees
     of freedom of one node of a finite-element matrix) share a group. Returns (n,) int64 group ids,
@@ -222,130 +297,217 @@ def _assembly_map(n, Cp, Ci, iperm, first, snode, rp, ri, px):
     return amap
 
 
+@njit(cache=True, inline="always")
+def _panel(Lx, base, m, k):
+    """The Cholesky of one panel (m x k column-major at Lx[base]) by blocks of four columns: the
+    block's columns right-looking among themselves, then each later column updated by the block's
+    four in ascending order, in one expression (the order of a column-by-column right-looking loop,
+    rounded term by term: the same bits, with a quarter of the passes over the panel). Returns -1,
+    or the local column whose pivot was not positive."""
+    for j0 in range(0, k, 4):
+        nb = min(4, k - j0)
+        for j in range(j0, j0 + nb):
+            cj = Lx[base + j * m:base + (j + 1) * m]
+            d = cj[j]
+            if not d > 0.0:
+                return j
+            d = np.sqrt(d)
+            cj[j] = d
+            for i in range(j + 1, m):
+                cj[i] /= d
+            for jj in range(j + 1, j0 + nb):
+                w = cj[jj]
+                cjj = Lx[base + jj * m:base + (jj + 1) * m]
+                for i in range(jj, m):
+                    cjj[i] -= cj[i] * w
+        if nb < 4:  # the last block: nothing after it
+            continue
+        for jj in range(j0 + 4, k):
+            c0 = Lx[base + j0 * m + jj:base + (j0 + 1) * m]
+            c1 = Lx[base + (j0 + 1) * m + jj:base + (j0 + 2) * m]
+            c2 = Lx[base + (j0 + 2) * m + jj:base + (j0 + 3) * m]
+            c3 = Lx[base + (j0 + 3) * m + jj:base + (j0 + 4) * m]
+            w0, w1, w2, w3 = c0[0], c1[0], c2[0], c3[0]
+            cjj = Lx[base + jj * m + jj:base + (jj + 1) * m]
+            for i in range(m - jj):
+                cjj[i] = (((cjj[i] - c0[i] * w0) - c1[i] * w1) - c2[i] * w2) - c3[i] * w3
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _update(P, m, k, W):
+    """The lower triangle of W = L21 L21^T (q x q column-major, q = m - k) of one factorised panel P
+    (m x k column-major; L21 its rows k..m): W[i, a] = sum_p L21[i, p] L21[a, p] with p ascending
+    (the sum of a column-by-column loop: the same bits), by blocks of four columns of W updated by
+    four columns of L21 at a time, each entry's four terms in one expression (a register tile:
+    the block's columns and four L21 columns per pass over the rows)."""
+    q = m - k
+    for a0 in range(0, q, 4):
+        nb = min(4, q - a0)
+        W[a0 * q:(a0 + nb) * q] = 0.0
+        p = 0
+        if nb == 4:
+            W0 = W[a0 * q + a0:(a0 + 1) * q]
+            W1 = W[(a0 + 1) * q + a0:(a0 + 2) * q]
+            W2 = W[(a0 + 2) * q + a0:(a0 + 3) * q]
+            W3 = W[(a0 + 3) * q + a0:(a0 + 4) * q]
+            while p + 4 <= k:
+                x0 = P[p * m + k + a0:(p + 1) * m]
+                x1 = P[(p + 1) * m + k + a0:(p + 2) * m]
+                x2 = P[(p + 2) * m + k + a0:(p + 3) * m]
+                x3 = P[(p + 3) * m + k + a0:(p + 4) * m]
+                u00, u01, u02, u03 = x0[0], x1[0], x2[0], x3[0]
+                u10, u11, u12, u13 = x0[1], x1[1], x2[1], x3[1]
+                u20, u21, u22, u23 = x0[2], x1[2], x2[2], x3[2]
+                u30, u31, u32, u33 = x0[3], x1[3], x2[3], x3[3]
+                for i in range(q - a0):
+                    y0, y1, y2, y3 = x0[i], x1[i], x2[i], x3[i]
+                    W0[i] = (((W0[i] + y0 * u00) + y1 * u01) + y2 * u02) + y3 * u03
+                    W1[i] = (((W1[i] + y0 * u10) + y1 * u11) + y2 * u12) + y3 * u13
+                    W2[i] = (((W2[i] + y0 * u20) + y1 * u21) + y2 * u22) + y3 * u23
+                    W3[i] = (((W3[i] + y0 * u30) + y1 * u31) + y2 * u32) + y3 * u33
+                p += 4
+        while p < k:  # the columns of L21 left over (and the last, narrower block of W)
+            x0 = P[p * m + k + a0:(p + 1) * m]
+            for j in range(nb):
+                w0 = x0[j]
+                Wj = W[(a0 + j) * q + a0:(a0 + j + 1) * q]
+                for i in range(q - a0):
+                    Wj[i] += x0[i] * w0
+            p += 1
+
+
 @njit(cache=True)
-def _factorise(n, Ax, amap, first, snode, rp, ri, px, Lx, LT):
+def _factorise(n, Ax, amap, first, snode, rp, ri, px, Lx, W):
     """The numeric factorisation into Lx (right-looking by supernodes): assemble A, then for each
-    supernode in order the column Cholesky of its panel, its row-major copy into LT (the backward
-    solve's layout) and the update of its ancestors, L_anc -= L21 L21^T scattered by row positions. Returns -1, or the permuted column whose pivot
-    was not positive (A not positive definite). Columns are taken as slice views, whose
-    non-negative indices let the inner loops vectorise."""
+    supernode in order the Cholesky of its panel (:func:`_panel`), the update W = L21 L21^T (:func:`_update`; W a work array of at least
+    max (m - k)^2 values) and its scatter into the ancestors' columns, L_anc -= W by row
+    positions. Returns -1, or the permuted column whose pivot was not positive (A not positive
+    definite). Every entry's sums run in the order of the plain column-by-column loop (the bits of
+    the kernel before blocking; tests/test_supernodal_cholesky.py). Columns are taken as slice
+    views, whose non-negative indices let the inner loops vectorise."""
     Lx[:] = 0.0
     for q in range(len(Ax)):
         if amap[q] >= 0:
             Lx[amap[q]] += Ax[q]
     ns = len(first) - 1
     rowpos = np.full(n, -1, np.int64)
-    tmp = np.empty(n)
     for s in range(ns):
         f, k = first[s], first[s + 1] - first[s]
         m, base = rp[s + 1] - rp[s], px[s]
         R = ri[rp[s]:rp[s + 1]]
-        for j in range(k):  # column Cholesky inside the panel
-            cj = Lx[base + j * m:base + (j + 1) * m]
-            d = cj[j]
-            if not d > 0.0:
-                return f + j
-            d = np.sqrt(d)
-            cj[j] = d
-            for i in range(j + 1, m):
-                cj[i] /= d
-            for jj in range(j + 1, k):
-                w = cj[jj]
-                cjj = Lx[base + jj * m:base + (jj + 1) * m]
-                for i in range(jj, m):
-                    cjj[i] -= cj[i] * w
-        for a in range(m):  # the final panel, row-major (panels are final once factorised)
-            row = LT[base + a * k:base + (a + 1) * k]
-            for j in range(min(a + 1, k)):
-                row[j] = Lx[base + j * m + a]
+        bad = _panel(Lx, base, m, k)
+        if bad >= 0:
+            return f + bad
+        q = m - k
+        if q == 0:
+            continue
+        _update(Lx[base:base + m * k], m, k, W)
         t_cur = -1
-        for a in range(k, m):  # column R[a] of an ancestor: L[i, c] -= sum_p L[i, p] L[c, p]
-            c = R[a]
+        for a in range(q):  # column R[k + a] of an ancestor t, rows R[k + a:]: L[i, c] -= W[i, a]
+            c = R[k + a]
             t = snode[c]
             if t != t_cur:
                 t_cur = t
-                for q in range(rp[t], rp[t + 1]):
-                    rowpos[ri[q]] = q - rp[t]
+                for e in range(rp[t], rp[t + 1]):
+                    rowpos[ri[e]] = e - rp[t]
             mt = rp[t + 1] - rp[t]
             o = px[t] + (c - first[t]) * mt
             tcol = Lx[o:o + mt]
-            u = tmp[a:m]
-            u[:] = 0.0
-            for p in range(k):
-                cp = Lx[base + p * m + a:base + (p + 1) * m]
-                w = cp[0]
-                for i in range(m - a):
-                    u[i] += cp[i] * w
-            Ra = R[a:m]
-            for i in range(m - a):
-                tcol[rowpos[Ra[i]]] -= u[i]
+            Ra = R[k + a:m]
+            Wa = W[a * q + a:(a + 1) * q]
+            for i in range(q - a):
+                tcol[rowpos[Ra[i]]] -= Wa[i]
     return -1
 
 
+@njit(cache=True, inline="always")
+def _dot8(a, b):
+    """sum_i a[i] b[i] of two equal-length views in a fixed order: eight partial sums over the
+    residues i mod 8 (which the compiler keeps in two vector registers), combined as a tree, plus
+    the tail. The backward substitutions of :func:`_solve` and :func:`_solve_many` use this order."""
+    n = len(a)
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    i = 0
+    while i + 8 <= n:
+        s0 += a[i] * b[i]
+        s1 += a[i + 1] * b[i + 1]
+        s2 += a[i + 2] * b[i + 2]
+        s3 += a[i + 3] * b[i + 3]
+        s4 += a[i + 4] * b[i + 4]
+        s5 += a[i + 5] * b[i + 5]
+        s6 += a[i + 6] * b[i + 6]
+        s7 += a[i + 7] * b[i + 7]
+        i += 8
+    r = 0.0
+    while i < n:
+        r += a[i] * b[i]
+        i += 1
+    return (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r
+
+
 @njit(cache=True)
-def _solve(first, rp, ri, px, Lx, LT, perm, B, X):
-    """X[:, r] = A^-1 B[:, r] for each right-hand side r: y = B[perm], L y' = y (by the
-    column-major panels Lx), L^T z = y' (by the row-major copy LT: axpy over a panel's columns),
-    X[perm] = z. B, X (n, nrhs) float64 (one right-hand side at a time: :func:`_solve_many` runs
-    several in one pass)."""
+def _solve(first, rp, ri, px, Lx, perm, B, X):
+    """X[:, r] = A^-1 B[:, r] for each right-hand side r: y = B[perm], L y' = y, L^T z = y',
+    X[perm] = z, both substitutions by the column-major panels Lx. For supernode s (columns
+    f..f+k, rows R_s) a contiguous buffer t (m,) holds [y_s; the update of the rows below]:
+    forward, column j of the panel is an axpy into t (t[j+1:] -= L[j+1:, j] x_j); backward, t holds
+    [z_s; z gathered at the rows below] and z_j = (y'_j - L[j+1:, j] . t[j+1:]) / L[j, j], a dot
+    over the contiguous column (:func:`_dot8`). One pass over the factor per right-hand side,
+    which reads each stored value once. B, X (n, nrhs) float64."""
     n, nrhs = B.shape
     ns = len(first) - 1
     y = np.empty(n)
-    tmp = np.empty(n)
-    acc_buf = np.empty(n)
+    t = np.empty(n)
     for r in range(nrhs):
         for i in range(n):
             y[i] = B[perm[i], r]
         for s in range(ns):  # forward: L y' = y
             f, k = first[s], first[s + 1] - first[s]
             m, base = rp[s + 1] - rp[s], px[s]
-            R = ri[rp[s]:rp[s + 1]]
-            ys = y[f:f + k]
-            u = tmp[:m - k]
-            u[:] = 0.0
+            Rb = ri[rp[s] + k:rp[s + 1]]
+            ts = t[:m]
+            ts[:k] = y[f:f + k]
+            ts[k:] = 0.0
             for j in range(k):
-                cj = Lx[base + j * m:base + (j + 1) * m]
-                xj = ys[j] / cj[j]
-                ys[j] = xj
-                for i in range(j + 1, k):
-                    ys[i] -= cj[i] * xj
-                cb = cj[k:]
-                for i in range(m - k):
-                    u[i] += cb[i] * xj
-            Rb = R[k:]
+                cj = Lx[base + j * m + j:base + (j + 1) * m]
+                xj = ts[j] / cj[0]
+                ts[j] = xj
+                tj = t[j + 1:m]
+                cb = cj[1:]
+                for i in range(m - j - 1):
+                    tj[i] -= cb[i] * xj
+            y[f:f + k] = ts[:k]
+            tb = ts[k:]
             for i in range(m - k):
-                y[Rb[i]] -= u[i]
-        for s in range(ns - 1, -1, -1):  # backward: L^T z = y', by rows of the row-major copy
+                y[Rb[i]] += tb[i]
+        for s in range(ns - 1, -1, -1):  # backward: L^T z = y'
             f, k = first[s], first[s + 1] - first[s]
             m, base = rp[s + 1] - rp[s], px[s]
             Rb = ri[rp[s] + k:rp[s + 1]]
-            acc = acc_buf[:k]
-            ys = y[f:f + k]
-            acc[:] = ys
-            for i in range(m - k):  # acc -= L21^T g, row by row (axpy over the k columns)
-                gi = y[Rb[i]]
-                row = LT[base + (k + i) * k:base + (k + i + 1) * k]
-                for j in range(k):
-                    acc[j] -= row[j] * gi
-            for j in range(k - 1, -1, -1):  # L11^T z = acc, column j of L11^T = row j of L11
-                row = LT[base + j * k:base + j * k + j + 1]
-                zj = acc[j] / row[j]
-                acc[j] = zj
-                for i in range(j):
-                    acc[i] -= row[i] * zj
-            ys[:] = acc
+            ts = t[:m]
+            tb = ts[k:]
+            for i in range(m - k):
+                tb[i] = y[Rb[i]]
+            for j in range(k - 1, -1, -1):
+                cj = Lx[base + j * m + j:base + (j + 1) * m]
+                ts[j] = (y[f + j] - _dot8(cj[1:], t[j + 1:m])) / cj[0]
+            y[f:f + k] = ts[:k]
         for i in range(n):
             X[perm[i], r] = y[i]
 
 
 @njit(cache=True)
-def _solve_many(first, rp, ri, px, Lx, LT, perm, B, X):
-    """:func:`_solve` for several right-hand sides in one pass over the factor: the inner loops
-    run over the right-hand sides (rows of Y (n, nrhs), contiguous). B, X (n, nrhs) float64."""
+def _solve_many(first, rp, ri, px, Lx, perm, B, X):
+    """:func:`_solve` for several right-hand sides in one pass over the factor, each with the
+    operations of :func:`_solve` in its order (the same bits as solving them one by one): the
+    buffers are (m, nrhs) rows, the inner loops run over the right-hand sides. B, X (n, nrhs)."""
     n, nrhs = B.shape
     ns = len(first) - 1
     Y = np.empty((n, nrhs))
     T = np.empty((n, nrhs))
+    S = np.empty((8, nrhs))
+    rem = np.empty(nrhs)
     xj = np.empty(nrhs)
     for i in range(n):
         Y[i, :] = B[perm[i], :]
@@ -353,54 +515,58 @@ def _solve_many(first, rp, ri, px, Lx, LT, perm, B, X):
         f, k = first[s], first[s + 1] - first[s]
         m, base = rp[s + 1] - rp[s], px[s]
         Rb = ri[rp[s] + k:rp[s + 1]]
-        U = T[:m - k]
-        U[:, :] = 0.0
+        T[:k, :] = Y[f:f + k, :]
+        T[k:m, :] = 0.0
         for j in range(k):
-            cj = Lx[base + j * m:base + (j + 1) * m]
-            d = cj[j]
-            yj = Y[f + j]
+            cj = Lx[base + j * m + j:base + (j + 1) * m]
+            d = cj[0]
+            tj = T[j]
             for r in range(nrhs):
-                xj[r] = yj[r] / d
-                yj[r] = xj[r]
-            for i in range(j + 1, k):
+                xj[r] = tj[r] / d
+                tj[r] = xj[r]
+            for i in range(1, m - j):
                 w = cj[i]
-                yi = Y[f + i]
+                ti = T[j + i]
                 for r in range(nrhs):
-                    yi[r] -= w * xj[r]
-            for i in range(m - k):
-                w = cj[k + i]
-                ui = U[i]
-                for r in range(nrhs):
-                    ui[r] += w * xj[r]
+                    ti[r] -= w * xj[r]
+        Y[f:f + k, :] = T[:k, :]
         for i in range(m - k):
             yi = Y[Rb[i]]
-            ui = U[i]
+            ti = T[k + i]
             for r in range(nrhs):
-                yi[r] -= ui[r]
-    for s in range(ns - 1, -1, -1):  # backward: L^T Z = Y', by rows of the row-major copy
+                yi[r] += ti[r]
+    for s in range(ns - 1, -1, -1):  # backward: L^T Z = Y'
         f, k = first[s], first[s + 1] - first[s]
         m, base = rp[s + 1] - rp[s], px[s]
         Rb = ri[rp[s] + k:rp[s + 1]]
-        A = T[:k]
-        A[:, :] = Y[f:f + k, :]
         for i in range(m - k):
-            g = Y[Rb[i]]
-            row = LT[base + (k + i) * k:base + (k + i + 1) * k]
-            for j in range(k):
-                w = row[j]
-                aj = A[j]
-                for r in range(nrhs):
-                    aj[r] -= w * g[r]
+            T[k + i, :] = Y[Rb[i], :]
         for j in range(k - 1, -1, -1):
-            row = LT[base + j * k:base + j * k + j + 1]
-            aj = A[j]
-            for r in range(nrhs):
-                aj[r] /= row[j]
-            for i in range(j):
-                w = row[i]
-                ai = A[i]
+            c = Lx[base + j * m + j + 1:base + (j + 1) * m]  # L[j+1:, j], against T[j+1:m]
+            L = m - j - 1
+            S[:, :] = 0.0
+            rem[:] = 0.0
+            i = 0
+            while i + 8 <= L:
+                for l in range(8):
+                    w = c[i + l]
+                    ti = T[j + 1 + i + l]
+                    Sl = S[l]
+                    for r in range(nrhs):
+                        Sl[r] += w * ti[r]
+                i += 8
+            while i < L:
+                w = c[i]
+                ti = T[j + 1 + i]
                 for r in range(nrhs):
-                    ai[r] -= w * aj[r]
-        Y[f:f + k, :] = A
+                    rem[r] += w * ti[r]
+                i += 1
+            d = Lx[base + j * m + j]
+            tj = T[j]
+            yj = Y[f + j]
+            for r in range(nrhs):
+                dot = (((S[0, r] + S[4, r]) + (S[1, r] + S[5, r])) + ((S[2, r] + S[6, r]) + (S[3, r] + S[7, r]))) + rem[r]
+                tj[r] = (yj[r] - dot) / d
+        Y[f:f + k, :] = T[:k, :]
     for i in range(n):
         X[perm[i], :] = Y[i, :]

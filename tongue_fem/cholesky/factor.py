@@ -29,22 +29,27 @@ class SupernodalCholesky:
         the diagonal of the permuted matrix are read, which for a symmetric matrix is one copy of
         each pair)
 
+    groups : (n,) int64, the node of each row and column (:meth:`DofMap.groups
+        <tongue_fem.integrators.rigid.DofMap.groups>`), or None: the analysis of the pattern closed
+        under node blocks, which the matrices of one mesh share (:mod:`~tongue_fem.cholesky.symbolic`)
+
     Raises NotPositiveDefinite (a ValueError) naming the original row/column of the failed pivot.
     """
 
-    def __init__(self, A):
+    def __init__(self, A, groups=None):
         A = sp.csc_matrix(A)
         if A.shape[0] != A.shape[1]:
             raise ValueError(f"the Cholesky factor needs a square matrix, got {A.shape}")
         if not A.has_sorted_indices:
             A = A.sorted_indices()
         self.n = A.shape[0]
-        self.analysis: Analysis = analyse(A)
+        self.analysis: Analysis = analyse(A, groups)
         an = self.analysis
         self.Lx = np.empty(int(an.px[-1]))  # panels, column-major
-        self.LT = np.zeros(int(an.px[-1]))  # the same panels, row-major (the backward solve's)
+        q = np.diff(an.rp) - np.diff(an.first)  # rows below each supernode's columns
+        W = np.empty(int(np.max(q * q)) if len(q) else 0)  # the update of one supernode (q x q)
         bad = K._factorise(an.n, np.ascontiguousarray(A.data, dtype=np.float64), an.amap, an.first, an.snode,
-                           an.rp, an.ri, an.px, self.Lx, self.LT)
+                           an.rp, an.ri, an.px, self.Lx, W)
         if bad >= 0:
             raise NotPositiveDefinite(f"the matrix is not positive definite (pivot of row {int(an.perm[bad])} "
                                       f"is not positive)")
@@ -61,7 +66,7 @@ class SupernodalCholesky:
         X = np.empty_like(B)
         an = self.analysis
         if B.shape[1] == 1:
-            K._solve(an.first, an.rp, an.ri, an.px, self.Lx, self.LT, an.perm, B, X)
+            K._solve(an.first, an.rp, an.ri, an.px, self.Lx, an.perm, B, X)
         else:
-            K._solve_many(an.first, an.rp, an.ri, an.px, self.Lx, self.LT, an.perm, np.ascontiguousarray(B), X)
+            K._solve_many(an.first, an.rp, an.ri, an.px, self.Lx, an.perm, np.ascontiguousarray(B), X)
         return X.reshape(b.shape)

@@ -18,6 +18,14 @@ SIAM J. Matrix Anal. Appl. 14, 1993, for supernodes):
 4. the row structure of each supernode, the panel offsets and the map from A's stored entries to
    the panel values.
 
+With ``groups`` (the node of each degree of freedom, :meth:`DofMap.groups
+<tongue_fem.integrators.rigid.DofMap.groups>`) steps 1-4 run on the pattern closed under node
+blocks (every entry of a block (a, b) stored once one is): the matrices of one mesh then share one
+analysis however their exact zeros fall (SciPy's sums drop them: a Newton matrix's first step
+misses 16 entries of the ICP tongue's 169,920 that later steps have), and the factor of a matrix
+depends on its node-block pattern alone (not on which pattern a run met first). Only the map of
+step 4 is made per stored pattern.
+
 Array conventions: the pattern is that of a CSC matrix A (n, n) with sorted indices; ``perm`` (n,)
 maps permuted positions to original ones (A_perm = A[perm][:, perm]), ``iperm`` its inverse.
 """
@@ -26,7 +34,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -75,21 +83,55 @@ def pattern_key(A) -> bytes:
     return h.digest()
 
 
-def analyse(A) -> Analysis:
-    """The symbolic analysis of the CSC matrix A (sorted indices), kept per pattern (a small LRU:
-    a run refactorises the same pattern many times)."""
-    key = pattern_key(A)
+def _cached(key: bytes, make) -> Analysis:
+    """The kept analysis under ``key``, else ``make()`` kept (a small LRU)."""
     with _LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
             _CACHE.move_to_end(key)
             return hit
-    an = _analyse(A)
+    an = make()
     with _LOCK:
         _CACHE[key] = an
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.popitem(last=False)
     return an
+
+
+def analyse(A, groups: np.ndarray | None = None) -> Analysis:
+    """The symbolic analysis of the CSC matrix A (sorted indices), kept per pattern (a small LRU:
+    a run refactorises the same pattern many times). groups : (n,) int64, the node of each row and
+    column, or None: the analysis of A's pattern closed under node blocks (module docstring), with
+    the assembly map of A's own pattern."""
+    if groups is None:
+        return _cached(pattern_key(A), lambda: _analyse(A))
+    groups = np.ascontiguousarray(groups, np.int64)
+    if groups.shape != (A.shape[0],):
+        raise ValueError(f"groups: expected ({A.shape[0]},), got {groups.shape}")
+    h = hashlib.blake2b(pattern_key(A), digest_size=20)
+    h.update(groups.tobytes())
+
+    def make() -> Analysis:
+        C = _block_closure(A, groups)
+        base = _cached(pattern_key(C), lambda: _analyse(C))
+        if C.nnz == A.nnz:  # A's pattern is closed already: the same map
+            return base
+        amap = K._assembly_map(base.n, A.indptr.astype(np.int64), A.indices.astype(np.int64), base.iperm,
+                               base.first, base.snode, base.rp, base.ri, base.px)
+        amap.setflags(write=False)
+        return replace(base, amap=amap)
+
+    return _cached(h.digest(), make)
+
+
+def _block_closure(A, groups: np.ndarray) -> sp.csc_matrix:
+    """The pattern of A closed under node blocks (ones, CSC, sorted): entry (i, j) for every i of
+    group a and j of group b where A has an entry in block (a, b)."""
+    n = A.shape[0]
+    _, g = np.unique(groups, return_inverse=True)
+    Cp, Ci = K._block_closure(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), g.astype(np.int64),
+                              int(g.max()) + 1 if n else 0)
+    return sp.csc_matrix((np.ones(len(Ci)), Ci, Cp), shape=A.shape)
 
 
 def _symmetric_pattern(A) -> sp.csc_matrix:
@@ -123,10 +165,12 @@ def _ordering(P) -> np.ndarray:
 
 def _upper(P, perm):
     """The upper triangle of the symmetric pattern P permuted (P[perm][:, perm]) in CSC form,
-    sorted (the kernels' input)."""
-    U = sp.triu(P[perm][:, perm], format="csc")
-    U.sort_indices()
-    return U.indptr.astype(np.int64), U.indices.astype(np.int64)
+    sorted (the kernels' input): (indptr, indices) int64."""
+    n = P.shape[0]
+    iperm = np.empty(n, np.int64)
+    iperm[perm] = np.arange(n, dtype=np.int64)
+    return K._permuted_upper(n, P.indptr.astype(np.int64), P.indices.astype(np.int64),
+                             np.ascontiguousarray(perm, np.int64), iperm)
 
 
 def _supernodes(parent: np.ndarray, count: np.ndarray) -> np.ndarray:

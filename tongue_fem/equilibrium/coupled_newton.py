@@ -112,7 +112,7 @@ def exact_direction(problem, state, ev, settings: EquilibriumSettings, lin: Line
         log.krylov += nk
         if ok and np.all(np.isfinite(x)):
             return x, lin, False
-    lin = Linearisation(CoupledSolver(Kq, U, W), U.shape[1])
+    lin = Linearisation(CoupledSolver(Kq, U, W, problem.dofs.groups), U.shape[1])
     log.factorizations += 1
     x = lin.solver.solve_transpose(b) if transpose else lin.solver.solve(b)
     return x, lin, True

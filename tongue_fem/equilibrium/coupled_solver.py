@@ -43,11 +43,15 @@ REFINE_STEPS = 12
 class CoupledSolver:
     """Solver of (K + U W^T) q = b and of its transpose (module docstring).
 
-    K : (n, n) sparse CSC [N/m]; U, W : (n, k) float64 or None (k = 0: K alone).
+    K : (n, n) sparse CSC [N/m]; U, W : (n, k) float64 or None (k = 0: K alone); groups : (n,)
+    int64, the node of each dof (DofMap.groups: the supernodal Cholesky's node blocks) or None.
     Raises SimulationError (status "error") when K is singular.
     """
 
-    def __init__(self, K, U: np.ndarray | None = None, W: np.ndarray | None = None):
+    groups = None  # (the default of a solver pickled before it had groups)
+
+    def __init__(self, K, U: np.ndarray | None = None, W: np.ndarray | None = None, groups=None):
+        self.groups = groups
         self.n = K.shape[0]
         self.U = np.zeros((self.n, 0)) if U is None else np.asarray(U, float).reshape(self.n, -1)
         self.W = np.zeros((self.n, 0)) if W is None else np.asarray(W, float).reshape(self.n, -1)
@@ -70,7 +74,7 @@ class CoupledSolver:
             asym = float(np.max(np.abs(D.data))) / big if (D.nnz and big > 0) else 0.0
             if asym <= ASYMMETRY_LIMIT:
                 try:
-                    self._chol = _Cholesky(K if asym == 0.0 else ((K + K.T) * 0.5).tocsc())
+                    self._chol = _Cholesky(K if asym == 0.0 else ((K + K.T) * 0.5).tocsc(), self.groups)
                     self._asym = asym
                     return
                 except NotPositiveDefinite:  # SuperLU

@@ -236,7 +236,7 @@ class EquilibriumProblem:
     def linearise(self, state, ev: SteadyEvaluation, coupled: bool = True):
         """(CoupledSolver of the exact Jacobian, K_q, U, W) at ``state`` (factorised here)."""
         Kq, U, Wm = self.jacobian_parts(state, ev, coupled)
-        return CoupledSolver(Kq, U, Wm), Kq, U, Wm
+        return CoupledSolver(Kq, U, Wm, self.dofs.groups), Kq, U, Wm
 
     # ------------------------------------------------------------ derivatives in the commands
     def command_jacobian(self, state, ev: SteadyEvaluation, muscles) -> np.ndarray:

@@ -110,7 +110,8 @@ class Damping:
             return Factorisation(A, "diagonal", key=key, rotations=rot)
         try:
             return Factorisation(A, "cholesky", dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                               options=dict(SymmetricMode=True)), key=key, rotations=rot)
+                                               options=dict(SymmetricMode=True)), key=key, rotations=rot,
+                                 groups=dofs.groups)
         except RuntimeError as exc:
             raise SimulationError(f"the damping operator is singular ({exc}); is a node without mass left free?",
                                   status="error") from exc

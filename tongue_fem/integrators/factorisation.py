@@ -126,10 +126,10 @@ class _Cholesky:
     (cholespy 2.2.0, src/cholesky_solver.cpp), which corrupts the heap when they belong to NumPy.
     """
 
-    def __init__(self, A):
+    def __init__(self, A, groups=None):
         self.backend = cholesky_backend()
         if self.backend == "supernodal":
-            self._c = SupernodalCholesky(A)  # NotPositiveDefinite is a ValueError
+            self._c = SupernodalCholesky(A, groups)  # NotPositiveDefinite is a ValueError
             self.solve = self._c.solve
             return
         Lo = sp.tril(A, format="csr")
@@ -156,11 +156,15 @@ class Factorisation:
     "diagonal" (A is diagonal) or "identity" (n = 0); key : the parameters the matrix was made for
     (an integrator's step or Newton coefficients); rotations : the rigid regions' rotations (3, 3)
     when it was made (a reuse test). ``kind`` holds the kind in use after any fallback.
-    Raises RuntimeError (SuperLU's) when A is singular.
+    groups : (n,) int64, the node of each row and column (DofMap.groups) for the supernodal
+    Cholesky's analysis, or None. Raises RuntimeError (SuperLU's) when A is singular.
     """
 
-    def __init__(self, A, kind: str = "lu", lu_options: dict | None = None, key=None, rotations=()):
+    groups = None  # (the default of a Factorisation pickled before it had groups)
+
+    def __init__(self, A, kind: str = "lu", lu_options: dict | None = None, key=None, rotations=(), groups=None):
         self.A = A
+        self.groups = groups
         self.kind = kind
         self.lu_options = dict(lu_options or {})
         self.key = key
@@ -179,7 +183,7 @@ class Factorisation:
             if self.kind == "cholesky":
                 if HAVE_CHOLESKY:
                     try:
-                        chol = _Cholesky(self.A)
+                        chol = _Cholesky(self.A, self.groups)
                         self._solve, self.backend = chol.solve, chol.backend
                         return
                     except NotPositiveDefinite:  # not positive definite: the LU below

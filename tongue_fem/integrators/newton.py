@@ -137,7 +137,7 @@ def _factorise(problem, s, key, nodal, memory: NewtonMemory, where: Where, mode:
             J, kind = ((J + J.T) * 0.5).tocsc(), "cholesky"
         try:
             memory.factor = Factorisation(J, kind, dict(permc_spec="MMD_AT_PLUS_A", options=dict(SymmetricMode=True)),
-                                          key=key, rotations=rot)
+                                          key=key, rotations=rot, groups=problem.dofs.groups)
         except RuntimeError as exc:
             raise SimulationError(
                 f"{where.name}: the Newton matrix is singular ({exc}); is a part of the model unconstrained "

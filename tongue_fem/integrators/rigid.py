@@ -90,6 +90,9 @@ class DofMap:
     held : (n_nodes, 3) bool, dofs that are neither free, rigid nor prescribed (held at X)
     weights : (n_gen,) residual weights: 1 for forces, 1 / radius of gyration for torques [1/m]
     increment_weights : (n_gen,) 1 / weights: rotations times the radius of gyration [m]
+    groups : (n_gen,) int64, the node of each generalised dof (free dofs: their node; a rigid
+        region's six: n_nodes + its index), the node blocks a sparse Cholesky analyses
+        (:mod:`tongue_fem.cholesky.symbolic`)
     """
 
     def __init__(self, model):
@@ -123,6 +126,9 @@ class DofMap:
             w[c0 + 3:c0 + 6] = 1.0 / L
         self.weights = w
         self.increment_weights = 1.0 / w
+        self.groups = np.concatenate([self.free_dofs // 3, self.n_nodes + np.repeat(
+            np.arange(len(model.rigid_bodies), dtype=np.int64), 6)]).astype(np.int64)
+        self.groups.setflags(write=False)
         # the regions' nodes in CSR form, for the kernels of project / expand
         self._nodes_ptr = np.zeros(len(model.rigid_bodies) + 1, np.int64)
         self._nodes_ptr[1:] = np.cumsum([len(rb.nodes) for rb in model.rigid_bodies])
