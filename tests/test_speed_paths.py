@@ -122,7 +122,7 @@ def test_backward_euler_predictor_changes_the_step_only_within_the_newton_tolera
 
 def test_cholesky_backend_is_chosen_by_the_environment_and_a_bad_value_is_named(monkeypatch):
     monkeypatch.delenv(BACKEND_ENV, raising=False)
-    assert cholesky_backend() == ("cholespy" if HAVE_CHOLESPY else "supernodal")
+    assert cholesky_backend() == "supernodal"  # auto: the package's own (faster in the loops, README)
     monkeypatch.setenv(BACKEND_ENV, "supernodal")
     assert cholesky_backend() == "supernodal"
     monkeypatch.setenv(BACKEND_ENV, "chol")

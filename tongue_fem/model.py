@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from ._sets import unique
 from .errors import SimulationError  # noqa: F401  (re-exported: tongue_fem.model.SimulationError)
 from .mesh import Mesh
 from .run_memory import RunMemory
@@ -54,7 +55,7 @@ class RigidBody:
 
     @classmethod
     def from_nodes(cls, name: str, nodes: np.ndarray, X: np.ndarray, nodal_mass: np.ndarray) -> "RigidBody":
-        nodes = np.unique(np.asarray(nodes, np.int64))
+        nodes = unique(np.asarray(nodes, np.int64))
         m = nodal_mass[nodes]
         M = float(m.sum())
         if M <= 0:

@@ -17,6 +17,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from ._sets import unique
 from .errors import SceneError
 from .datasets import DatasetError, resolve_icp_source
 from . import overrides as _overrides
@@ -357,7 +358,7 @@ def select_nodes(selector, mesh, src: str = "<scene>", where: str = "fixed") -> 
     Parsed by a regular expression, never evaluated."""
     if isinstance(selector, (list, tuple)):
         parts = [select_nodes(s, mesh, src, where) for s in selector]
-        return np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+        return unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
     s = selector.strip()
     if s in mesh.node_sets:
         return np.asarray(mesh.node_sets[s], np.int64)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._sets import unique
 from ..safe_files import atomic_write
 from .tract import TractConfig, TractShape, VocalTract
 
@@ -122,7 +123,7 @@ def analyse(result_dir, frame: int | None = None, config: TractConfig | None = N
     frame = int(frame) % n_f
     if not finite[frame]:
         raise ValueError(f"{result_dir}: frame {frame} (t = {times[frame]:g} s) has non-finite positions")
-    frames = np.arange(n_f) if all_frames else np.unique([0, frame])
+    frames = np.arange(n_f) if all_frames else unique([0, frame])
     n = tract.config.n_formants
     F = np.full((len(frames), n), np.nan)
     B = np.full((len(frames), n), np.nan)

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._sets import unique
 from ..mesh import Mesh
 from ..mesh.surface import TriangleSurface
 from .ansys import read_elems, read_index_list, read_nodes
@@ -156,7 +157,7 @@ def assemble_icp(d: Path, files: dict, tissue_density: float = 1000.0, spring_st
         ids3, xyz3 = files["tongueIcp.3.node"]
         keep = e3["mat"] == TONGUE_MAT
         t_el = {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in e3.items()}
-        sel = np.isin(ids3, np.unique(t_el["nodes"]))
+        sel = np.isin(ids3, unique(t_el["nodes"]))
         t_ids, t_xyz = ids3[sel], xyz3[sel]
         t_el_path = d / "tongueIcp.3.elem"
     check_counts(mac2, d / "tongueIcp.2.mac", {"nbElementsTongue": (len(t_el["id"]), "tongue elements")}, t_el_path)
@@ -260,8 +261,8 @@ def assemble_icp(d: Path, files: dict, tissue_density: float = 1000.0, spring_st
         if len(rows) == 0:
             raise AnatomyError(f"{e3_path}: no MAT {mat} elements (the tongue's contact faces with {pair})")
         sel = e3["nodes"][rows]
-        ids = np.unique(sel[sel > 0])
-        contact_nodes[pair] = np.unique(to_mesh(ids, e3_path))
+        ids = unique(sel[sel > 0])
+        contact_nodes[pair] = unique(to_mesh(ids, e3_path))
     m_el = files["mandible.elem"]
     check_same_ids(m_el, e3["id"][e3["mat"] == MANDIBLE_MAT], d / "mandible.elem",
                    f"the MAT {MANDIBLE_MAT} (mandible) elements of {e3_path}")
@@ -310,7 +311,7 @@ def assemble_icp(d: Path, files: dict, tissue_density: float = 1000.0, spring_st
         groups.setdefault(g, []).append(idx)
     for g, parts in groups.items():
         if g not in cell_sets:
-            cell_sets[g] = {"hex8": np.unique(np.concatenate(parts))}
+            cell_sets[g] = {"hex8": unique(np.concatenate(parts))}
     node_sets = {"tongue": tongue_nodes, "hyoid": hyoid_nodes, "midsagittal": mids, "jaw_attachment": jaw,
                  "hyoid_attachment": hyo, "tongue_fixed": tongue_fixed, "hyoid_insertion": insertion,
                  "styloid": styloid}
@@ -332,7 +333,7 @@ def _orient_toward(verts: np.ndarray, tri: np.ndarray, tongue_pts: np.ndarray) -
     the tongue's contact nodes lie on the normal side of their closest triangle of that patch."""
     tri, comp = orient_consistently(tri)
     d, j = TriangleSurface(verts, tri, "tmp", check=False).signed_distance(tongue_pts)
-    for c in np.unique(comp):
+    for c in unique(comp):
         m = comp[j] == c
         if m.any() and np.sum(np.sign(d[m])) < 0:
             tri[comp == c] = tri[comp == c][:, [0, 2, 1]]

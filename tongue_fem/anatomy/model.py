@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._sets import unique
 from ..errors import AnatomyError
 from ..mesh import Mesh
 from ..mesh.surface import TriangleSurface
@@ -213,8 +214,8 @@ class Anatomy:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.rigid_nodes = np.unique(np.asarray(self.rigid_nodes, np.int64))
-        self.fixed_nodes = np.unique(np.asarray(self.fixed_nodes, np.int64))
+        self.rigid_nodes = unique(np.asarray(self.rigid_nodes, np.int64))
+        self.fixed_nodes = unique(np.asarray(self.fixed_nodes, np.int64))
         self.contact_nodes = {k: np.asarray(v, np.int64).ravel() for k, v in self.contact_nodes.items()}
 
     # ------------------------------------------------------------ muscles
@@ -276,7 +277,7 @@ class Anatomy:
     def muscle_volume(self, name: str) -> float:
         """Volume [m^3] of the union of the cells of the bundles ``name`` resolves to."""
         vol = np.concatenate([v for v in self.cell_volumes().values()])
-        cells = np.unique(np.concatenate([m.cells for m in self.muscles_named(name)]))
+        cells = unique(np.concatenate([m.cells for m in self.muscles_named(name)]))
         return float(vol[cells].sum())
 
     def penetration(self) -> dict:

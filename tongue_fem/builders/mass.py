@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._sets import unique
 from ..model import RigidBody
 from .mesh import hyoid_cells
 
@@ -28,5 +29,5 @@ def hyoid_body(cfg, mesh, anatomy, mass) -> tuple[np.ndarray, list]:
     vol = tet4_volumes(mesh.nodes, tets)
     dens = cfg["hyoid"]["mass"] / vol.sum()
     np.add.at(mass, tets.ravel(), np.repeat(dens * vol / 4.0, 4))
-    rigid = np.unique(np.concatenate([anatomy.rigid_nodes, mesh.node_sets.get("hyoid", np.zeros(0, np.int64))]))
+    rigid = unique(np.concatenate([anatomy.rigid_nodes, mesh.node_sets.get("hyoid", np.zeros(0, np.int64))]))
     return mass, [RigidBody.from_nodes("hyoid", rigid, mesh.nodes, mass)]

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._sets import unique
 from ..mesh.surface import QueryCache
 
 
@@ -29,7 +30,7 @@ class ContactPair:
         self.nodes = np.ascontiguousarray(nodes, dtype=np.int64).ravel()
         if len(self.nodes) == 0:
             raise ValueError(f"contact pair {name!r} has no nodes")
-        if len(np.unique(self.nodes)) != len(self.nodes):
+        if len(unique(self.nodes)) != len(self.nodes):
             raise ValueError(f"contact pair {name!r}: node indices repeat")
         if self.nodes.min() < 0:
             raise ValueError(f"contact pair {name!r}: negative node index")

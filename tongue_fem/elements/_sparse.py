@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._sets import unique
+
 
 class BlockPattern:
     """CSR pattern of a (3n, 3n) matrix made of dense 3x3 node blocks.
@@ -13,7 +15,7 @@ class BlockPattern:
 
     def __init__(self, n_nodes: int, rows: np.ndarray, cols: np.ndarray):
         n = int(n_nodes)
-        key = np.unique(np.asarray(rows, np.int64) * n + np.asarray(cols, np.int64))
+        key = unique(np.asarray(rows, np.int64) * n + np.asarray(cols, np.int64))
         self.n_nodes = n
         self.keys = key
         brow = key // n

@@ -38,6 +38,7 @@ import os
 import numpy as np
 import scipy.sparse as sp
 
+from .._sets import unique
 from ..materials._kernels import NL
 from ..mesh.mesh import HEX8_FACES, TET4_FACES
 from . import _kernels as K
@@ -289,7 +290,7 @@ class ElementBlock:
                 if len(es) == 0:
                     stars.append(np.zeros(0, np.int64))
                     continue
-                star = np.unique(self.conn[es])
+                star = unique(self.conn[es])
                 stars.append(star)
                 ne_loc[ne_ptr[a]:ne_ptr[a + 1]] = np.searchsorted(star, self.conn[es])
                 rows.append(np.repeat(star, len(star)))

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._sets import unique
 from ..control.lambda_model import LambdaController
 
 
@@ -155,7 +156,7 @@ class SteadyFibers:
         a = np.arange(3)
         r = 3 * self.chain_node[self.pair_i][:, None, None] + a[None, :, None] + 0 * a[None, None, :]
         c = 3 * self.chain_node[self.pair_j][:, None, None] + 0 * a[None, :, None] + a[None, None, :]
-        return np.unique(r.ravel().astype(np.int64) * n_dofs + c.ravel().astype(np.int64))
+        return unique(r.ravel().astype(np.int64) * n_dofs + c.ravel().astype(np.int64))
 
     def add_tangent(self, fs: FiberState, rows: list, cols: list, vals: list) -> None:
         """Append COO triplets of sum_i k_i g_i g_i^T (dof 3 i + a): the length stiffness of the

@@ -55,7 +55,7 @@ def cholesky_backend() -> str:
     variable for another value, or for cholespy without the wheel."""
     v = os.environ.get(BACKEND_ENV, "auto").strip().lower() or "auto"
     if v == "auto":
-        return "cholespy" if HAVE_CHOLESPY else "supernodal"
+        return "supernodal"
     if v not in ("cholespy", "supernodal"):
         raise ValueError(f"{BACKEND_ENV}={v!r}: expected auto, cholespy or supernodal")
     if v == "cholespy" and not HAVE_CHOLESPY:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .._sets import unique
 from .rigid import rigid_block, skew
 
 
@@ -57,7 +58,7 @@ class NewtonMatrix:
         K0 = self.damping.K0
         if K0 is not None:
             parts.append(_keys(K0.indptr, K0.indices, n3))
-        P = np.unique(np.concatenate(parts))
+        P = unique(np.concatenate(parts))
         self._P = P
         self._blocks = [(K.indptr.copy(), K.indices.copy(), np.searchsorted(P, _keys(K.indptr, K.indices, n3)))
                         for K in block_mats]

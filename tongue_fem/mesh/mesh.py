@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._sets import unique
 from ..errors import MeshError
 
 CELL_TYPES = ("hex8", "tet4")
@@ -95,7 +96,7 @@ class Mesh:
         """Sorted indices of the nodes referenced by at least one cell."""
         if not self.cells:
             return np.zeros(0, np.int64)
-        return np.unique(np.concatenate([c.ravel() for c in self.cells.values()]))
+        return unique(np.concatenate([c.ravel() for c in self.cells.values()]))
 
     # ------------------------------------------------------------- surfaces
     def boundary_faces(self, cell_set: str | None = None) -> dict:
@@ -147,7 +148,7 @@ class Mesh:
 
     def boundary_nodes(self) -> np.ndarray:
         bf = self.boundary_faces()
-        return np.unique(np.concatenate([bf["quad"].ravel(), bf["tri"].ravel()]))
+        return unique(np.concatenate([bf["quad"].ravel(), bf["tri"].ravel()]))
 
     # ----------------------------------------------------------------- I/O
     def to_meshio(self, point_data: dict | None = None, points: np.ndarray | None = None):

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._sets import unique
 from .mesh import Mesh
 
 __all__ = [
@@ -128,7 +129,7 @@ def _segments(vertices, triangles, p, n):
         return np.zeros((0, 2), np.int64), np.zeros((0, 3)), np.zeros((0, 2), np.int64)
     if tri.min() < 0 or tri.max() >= len(X):
         raise ValueError("triangles reference vertices outside the vertex array")
-    used = np.unique(tri)
+    used = unique(tri)
     d = np.zeros(len(X))
     d[used] = (X[used] - p) @ n
     if not np.all(np.isfinite(d[used])):
