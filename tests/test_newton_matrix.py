@@ -109,3 +109,21 @@ def test_newton_factorisation_key_test_agrees_with_np_allclose():
             assert _same_key(a, b) == bool(np.allclose(a, b, rtol=1e-12, atol=0.0)), (a, b)
     assert not _same_key((inf, 1.0, 1.0), (-inf, 1.0, 1.0))
     assert not _same_key(None, base)
+
+
+def test_pattern_positions_kernel_matches_a_search_of_the_whole_pattern():
+    """_positions (a binary search inside each key's row) against np.searchsorted on all of P;
+    keys outside P (in an empty row, between, before and after a row's keys) give -1."""
+    from tongue_fem.integrators._pattern_kernels import _positions
+
+    rng = np.random.default_rng(3)
+    n = 40
+    P = np.unique(rng.integers(0, n * n, 300)).astype(np.int64)
+    P = P[(P // n) != 7]  # row 7 empty
+    row_ptr = np.searchsorted(P, np.arange(n + 1, dtype=np.int64) * n)
+    keys = np.concatenate([P[rng.permutation(len(P))[:120]], rng.integers(0, n * n, 200), [7 * n + 3, 0, n * n - 1]])
+    got = _positions(P, row_ptr, n, keys.astype(np.int64))
+    ref = np.searchsorted(P, keys)
+    found = (ref < len(P)) & (P[np.minimum(ref, len(P) - 1)] == keys)
+    np.testing.assert_array_equal(got, np.where(found, ref, -1))
+    assert np.any(got < 0) and np.any(got >= 0)

@@ -499,74 +499,55 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
 
 @njit(cache=True)
 def _solve_many(first, rp, ri, px, Lx, perm, B, X):
-    """:func:`_solve` for several right-hand sides in one pass over the factor, each with the
-    operations of :func:`_solve` in its order (the same bits as solving them one by one): the
-    buffers are (m, nrhs) rows, the inner loops run over the right-hand sides. B, X (n, nrhs)."""
+    """:func:`_solve` for several right-hand sides in one pass over the factor: each column of a
+    panel, read once, serves every right-hand side in turn with :func:`_solve`'s operations in its
+    order (the same bits as solving them one by one). The right-hand sides are rows of Y, T
+    (nrhs, n), so each one's vectors stay contiguous. B, X (n, nrhs) float64."""
     n, nrhs = B.shape
     ns = len(first) - 1
-    Y = np.empty((n, nrhs))
-    T = np.empty((n, nrhs))
-    S = np.empty((8, nrhs))
-    rem = np.empty(nrhs)
-    xj = np.empty(nrhs)
-    for i in range(n):
-        Y[i, :] = B[perm[i], :]
+    Y = np.empty((nrhs, n))
+    T = np.empty((nrhs, n))
+    for r in range(nrhs):
+        for i in range(n):
+            Y[r, i] = B[perm[i], r]
     for s in range(ns):  # forward: L Y' = Y
         f, k = first[s], first[s + 1] - first[s]
         m, base = rp[s + 1] - rp[s], px[s]
         Rb = ri[rp[s] + k:rp[s + 1]]
-        T[:k, :] = Y[f:f + k, :]
-        T[k:m, :] = 0.0
+        for r in range(nrhs):
+            T[r, :k] = Y[r, f:f + k]
+            T[r, k:m] = 0.0
         for j in range(k):
             cj = Lx[base + j * m + j:base + (j + 1) * m]
-            d = cj[0]
-            tj = T[j]
+            cb = cj[1:]
             for r in range(nrhs):
-                xj[r] = tj[r] / d
-                tj[r] = xj[r]
-            for i in range(1, m - j):
-                w = cj[i]
-                ti = T[j + i]
-                for r in range(nrhs):
-                    ti[r] -= w * xj[r]
-        Y[f:f + k, :] = T[:k, :]
-        for i in range(m - k):
-            yi = Y[Rb[i]]
-            ti = T[k + i]
-            for r in range(nrhs):
-                yi[r] += ti[r]
+                tr = T[r]
+                xj = tr[j] / cj[0]
+                tr[j] = xj
+                tj = tr[j + 1:m]
+                for i in range(m - j - 1):
+                    tj[i] -= cb[i] * xj
+        for r in range(nrhs):
+            yr, tr = Y[r], T[r]
+            yr[f:f + k] = tr[:k]
+            for i in range(m - k):
+                yr[Rb[i]] += tr[k + i]
     for s in range(ns - 1, -1, -1):  # backward: L^T Z = Y'
         f, k = first[s], first[s + 1] - first[s]
         m, base = rp[s + 1] - rp[s], px[s]
         Rb = ri[rp[s] + k:rp[s + 1]]
-        for i in range(m - k):
-            T[k + i, :] = Y[Rb[i], :]
+        for r in range(nrhs):
+            yr, tr = Y[r], T[r]
+            for i in range(m - k):
+                tr[k + i] = yr[Rb[i]]
         for j in range(k - 1, -1, -1):
-            c = Lx[base + j * m + j + 1:base + (j + 1) * m]  # L[j+1:, j], against T[j+1:m]
-            L = m - j - 1
-            S[:, :] = 0.0
-            rem[:] = 0.0
-            i = 0
-            while i + 8 <= L:
-                for l in range(8):
-                    w = c[i + l]
-                    ti = T[j + 1 + i + l]
-                    Sl = S[l]
-                    for r in range(nrhs):
-                        Sl[r] += w * ti[r]
-                i += 8
-            while i < L:
-                w = c[i]
-                ti = T[j + 1 + i]
-                for r in range(nrhs):
-                    rem[r] += w * ti[r]
-                i += 1
-            d = Lx[base + j * m + j]
-            tj = T[j]
-            yj = Y[f + j]
+            cj = Lx[base + j * m + j:base + (j + 1) * m]
+            cb = cj[1:]
             for r in range(nrhs):
-                dot = (((S[0, r] + S[4, r]) + (S[1, r] + S[5, r])) + ((S[2, r] + S[6, r]) + (S[3, r] + S[7, r]))) + rem[r]
-                tj[r] = (yj[r] - dot) / d
-        Y[f:f + k, :] = T[:k, :]
-    for i in range(n):
-        X[perm[i], :] = Y[i, :]
+                tr = T[r]
+                tr[j] = (Y[r, f + j] - _dot8(cb, tr[j + 1:m])) / cj[0]
+        for r in range(nrhs):
+            Y[r, f:f + k] = T[r, :k]
+    for r in range(nrhs):
+        for i in range(n):
+            X[perm[i], r] = Y[r, i]

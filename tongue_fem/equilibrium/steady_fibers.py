@@ -137,9 +137,9 @@ class SteadyFibers:
     def nodal(self, fs: FiberState, weights: np.ndarray, n_nodes: int) -> np.ndarray:
         """sum_i weights_i g_i as a nodal field (n_nodes, 3): with weights = k_i / F_ref, the
         gradient of a muscle's normalised activation; with T_i, minus the fiber force."""
-        out = np.zeros((n_nodes, 3))
-        np.add.at(out, self.chain_node, weights[self.chain_fiber][:, None] * fs.g)
-        return out
+        wg = weights[self.chain_fiber][:, None] * fs.g
+        # np.bincount sums each node's terms in their order, as np.add.at does (the same bits, ~8x faster)
+        return np.stack([np.bincount(self.chain_node, weights=wg[:, k], minlength=n_nodes) for k in range(3)], axis=1)
 
     def muscle_gradients(self, fs: FiberState, muscles, n_nodes: int) -> list:
         """[dF_m/dx (n_nodes, 3) [N/m] for m in muscles]: sum over the muscle's fibers of k_i g_i."""

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._sets import unique
+from ._pattern_kernels import _positions
 from .rigid import rigid_block, skew
 
 
@@ -60,6 +61,7 @@ class NewtonMatrix:
             parts.append(_keys(K0.indptr, K0.indices, n3))
         P = unique(np.concatenate(parts))
         self._P = P
+        self._row_ptr = np.searchsorted(P, np.arange(n3 + 1, dtype=np.int64) * n3)  # each row's keys in P
         self._blocks = [(K.indptr.copy(), K.indices.copy(), np.searchsorted(P, _keys(K.indptr, K.indices, n3)))
                         for K in block_mats]
         self._diag = np.searchsorted(P, np.arange(n3, dtype=np.int64) * (n3 + 1))
@@ -128,12 +130,11 @@ class NewtonMatrix:
                 for K, (p, i, _) in zip(block_mats, self._blocks)):
             self._build(block_mats, kk)
         if self._kc_keys is None or not np.array_equal(kk, self._kc_keys[0]):
-            pos = np.searchsorted(self._P, kk)
-            pos = np.minimum(pos, len(self._P) - 1)
-            if not np.array_equal(self._P[pos], kk):  # entries outside the pattern: grow it once
+            pos = _positions(self._P, self._row_ptr, n3, kk)
+            if np.any(pos < 0):  # entries outside the pattern: grow it once
                 self._extra = np.union1d(self._extra, kk)
                 self._build(block_mats, kk)
-                pos = np.searchsorted(self._P, kk)
+                pos = _positions(self._P, self._row_ptr, n3, kk)
             self._kc_keys = (kk, pos)
         data = np.zeros(len(self._P))
         for K, (_, _, pos) in zip(block_mats, self._blocks):
