@@ -80,6 +80,12 @@ def child_loop(quality: str, duration: float) -> dict:
     build = time.perf_counter() - t0
     m, integ = b.model, b.integrator
     Simulation(m, integ, b.settings, duration=0.02 if quality == "preview" else 5e-4).run()  # numba warm-up
+    try:  # the timed loop pays its own symbolic analysis (the warm-up kept it), as a run does
+        from tongue_fem.cholesky import symbolic
+
+        symbolic._CACHE.clear()
+    except ImportError:  # a checkout without the package's own Cholesky
+        pass
     acc = defaultdict(float)
     for blk in m.blocks:
         _wrap(blk, "add_internal_forces", "elements", acc)
@@ -177,43 +183,72 @@ def run_child(tree: Path, threads: int, phase: str, args) -> dict:
 
 
 def solver_table() -> list:
-    """Factor and solve times of SuperLU (MMD on A^T + A) and cholespy on the two operators."""
+    """Factor and solve times of the package's supernodal Cholesky, cholespy (where installed) and
+    SuperLU (MMD on A^T + A) on the damping operator and the Newton matrix: the factorisation
+    with its analysis (a new pattern) and again (the pattern kept: the supernodal analysis is
+    cached), the solve warm (the factor in cache: the median of 100 back-to-back) and cold (after
+    32 MB of other memory traffic, as between the solves of a time loop: the median of 30)."""
     import numpy as np
     import scipy.sparse.linalg as spla
 
     from tongue_fem.build import build_model
-    from tongue_fem.integrators.factorisation import HAVE_CHOLESKY, Factorisation
+    from tongue_fem.integrators.factorisation import BACKEND_ENV, HAVE_CHOLESPY, Factorisation
     from tongue_fem.simulation import Simulation
 
+    try:
+        from tongue_fem.cholesky import symbolic
+    except ImportError:
+        symbolic = None
     rows = []
     b = build_model(SCENE, overrides("paper"))
     sim = Simulation(b.model, b.integrator, b.settings, duration=2e-4).run()
     A_damp = b.integrator.damping.factorise(b.integrator.dofs, sim.state, sim.dt / 2).A
+    groups = b.integrator.dofs.groups
     bp = build_model(SCENE, overrides("preview"))
     sp_ = Simulation(bp.model, bp.integrator, bp.settings, duration=0.02).run()
     ip = bp.integrator
     J = ip.jacobian(bp.model, sp_.state, sp_.control, ip.coefficients(0.01), np.zeros_like(sp_.state.x),
                     {"time_tangent": 0.0})
     J = ((J + J.T) * 0.5).tocsc()
+    junk = np.zeros(32 * 2 ** 20 // 8)
+    lu_opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    solvers = [("cholesky", "supernodal")] + ([("cholesky", "cholespy")] if HAVE_CHOLESPY else []) + [("lu", None)]
     for name, A in (("damping operator T^T (M + dt/2 C) T", A_damp), ("Newton matrix (backward Euler, 10 ms)", J)):
         r = np.random.default_rng(0).standard_normal(A.shape[0])
-        for kind in (["cholesky"] if HAVE_CHOLESKY else []) + ["lu"]:
-            c0 = time.process_time()
-            F = Factorisation(A, kind, dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                            options=dict(SymmetricMode=True)))
-            tf = time.process_time() - c0
-            ts = []
+        for kind, backend in solvers:
+            if backend:
+                os.environ[BACKEND_ENV] = backend
+            if symbolic is not None:
+                symbolic._CACHE.clear()
+            t0 = time.perf_counter()
+            F = Factorisation(A, kind, lu_opts, groups=groups)
+            t_first = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            F = Factorisation(A, kind, lu_opts, groups=groups)
+            t_again = time.perf_counter() - t0
+            F.solve(r)
+            warm, cold = [], []
             for _ in range(100):
                 t0 = time.perf_counter()
                 q = F.solve(r)
-                ts.append(time.perf_counter() - t0)
-            row = {"matrix": name, "n": A.shape[0], "nnz": int(A.nnz), "solver": F.kind, "factor_cpu_ms": 1e3 * tf,
-                   "solve_min_us": 1e6 * min(ts), "solve_median_us": 1e6 * float(np.median(ts)),
+                warm.append(time.perf_counter() - t0)
+            for _ in range(30):
+                junk += 1.0
+                t0 = time.perf_counter()
+                F.solve(r)
+                cold.append(time.perf_counter() - t0)
+            row = {"matrix": name, "n": A.shape[0], "nnz": int(A.nnz), "solver": F.kind,
+                   "backend": F.backend or "superlu", "factor_first_ms": 1e3 * t_first, "factor_again_ms": 1e3 * t_again,
+                   "solve_warm_median_us": 1e6 * float(np.median(warm)), "solve_warm_min_us": 1e6 * min(warm),
+                   "solve_cold_median_us": 1e6 * float(np.median(cold)),
                    "residual": float(np.linalg.norm(A @ q - r) / np.linalg.norm(r))}
             if F.kind == "lu":
-                lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+                lu = spla.splu(A, **lu_opts)
                 row["L+U nnz"] = int(lu.L.nnz + lu.U.nnz)
+            elif F.backend == "supernodal":
+                row["L nnz"] = int(F._solve.__self__.nnz)
             rows.append(row)
+    os.environ.pop(BACKEND_ENV, None)
     return rows
 
 
@@ -286,8 +321,9 @@ def main(argv=None) -> int:
     if a.solvers:
         out["solvers"] = solver_table()
         for r in out["solvers"]:
-            print(f"{r['matrix']:40s} {r['solver']:9s} factor {r['factor_cpu_ms']:6.1f} ms  solve {r['solve_min_us']:6.0f} us "
-                  f"(median {r['solve_median_us']:.0f})")
+            print(f"{r['matrix']:40s} {r['backend']:10s} factor {r['factor_first_ms']:6.1f} ms, again "
+                  f"{r['factor_again_ms']:6.1f}; solve warm {r['solve_warm_median_us']:6.0f} us, cold "
+                  f"{r['solve_cold_median_us']:6.0f} us")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1, default=float))
     print("wrote", Path(a.out).relative_to(ROOT) if Path(a.out).is_relative_to(ROOT) else a.out)

@@ -452,9 +452,11 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
     X[perm] = z, both substitutions by the column-major panels Lx. For supernode s (columns
     f..f+k, rows R_s) a contiguous buffer t (m,) holds [y_s; the update of the rows below]:
     forward, column j of the panel is an axpy into t (t[j+1:] -= L[j+1:, j] x_j); backward, t holds
-    [z_s; z gathered at the rows below] and z_j = (y'_j - L[j+1:, j] . t[j+1:]) / L[j, j], a dot
-    over the contiguous column (:func:`_dot8`). One pass over the factor per right-hand side,
-    which reads each stored value once. B, X (n, nrhs) float64."""
+    [z_s; z gathered at the rows below]: first y'_j - L21[:, j] . t[k:] for the columns in memory
+    order (a dot over the contiguous column, :func:`_dot8`), then the triangle L11^T from the last
+    column, z_j = (that - L11[j+1:, j] . z[j+1:]) / L[j, j]. One pass over the factor per
+    right-hand side, which reads each stored value once, forward within each panel (as the
+    hardware prefetches). B, X (n, nrhs) float64."""
     n, nrhs = B.shape
     ns = len(first) - 1
     y = np.empty(n)
@@ -489,9 +491,11 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             tb = ts[k:]
             for i in range(m - k):
                 tb[i] = y[Rb[i]]
-            for j in range(k - 1, -1, -1):
-                cj = Lx[base + j * m + j:base + (j + 1) * m]
-                ts[j] = (y[f + j] - _dot8(cj[1:], t[j + 1:m])) / cj[0]
+            for j in range(k):  # y'_j - L21[:, j] . z_below, the columns in memory order
+                ts[j] = y[f + j] - _dot8(Lx[base + j * m + k:base + (j + 1) * m], tb)
+            for j in range(k - 1, -1, -1):  # L11^T z = that, from the last column
+                cj = Lx[base + j * m + j:base + j * m + k]
+                ts[j] = (ts[j] - _dot8(cj[1:], t[j + 1:k])) / cj[0]
             y[f:f + k] = ts[:k]
         for i in range(n):
             X[perm[i], r] = y[i]
@@ -540,12 +544,17 @@ def _solve_many(first, rp, ri, px, Lx, perm, B, X):
             yr, tr = Y[r], T[r]
             for i in range(m - k):
                 tr[k + i] = yr[Rb[i]]
+        for j in range(k):
+            cb = Lx[base + j * m + k:base + (j + 1) * m]
+            for r in range(nrhs):
+                tr = T[r]
+                tr[j] = Y[r, f + j] - _dot8(cb, tr[k:m])
         for j in range(k - 1, -1, -1):
-            cj = Lx[base + j * m + j:base + (j + 1) * m]
+            cj = Lx[base + j * m + j:base + j * m + k]
             cb = cj[1:]
             for r in range(nrhs):
                 tr = T[r]
-                tr[j] = (Y[r, f + j] - _dot8(cb, tr[j + 1:m])) / cj[0]
+                tr[j] = (tr[j] - _dot8(cb, tr[j + 1:k])) / cj[0]
         for r in range(nrhs):
             Y[r, f:f + k] = T[r, :k]
     for r in range(nrhs):

@@ -7,18 +7,18 @@ so a restored run solves with the very same factors.
 Kinds
 -----
 * ``"cholesky"``: a sparse Cholesky of a symmetric positive definite matrix, by one of two
-  backends (``TONGUE_FEM_CHOLESKY`` = ``auto`` (default) | ``cholespy`` | ``supernodal``; auto: the
-  first available):
+  backends (``TONGUE_FEM_CHOLESKY`` = ``auto`` (default) | ``supernodal`` | ``cholespy``; auto:
+  supernodal):
 
-  - the ``cholespy`` wheel (CHOLMOD, LL^T with nested-dissection ordering). Measured on the ICP
-    tongue's damping operator (n = 2472, 170 k nonzeros, one core): solve 0.31-0.34 ms against
-    0.63-0.71 ms for SuperLU with its best ordering (MMD on A^T + A, L+U 0.94 M nonzeros);
-    scripts/bench_speed.py repeats the comparison (``--solvers``);
   - :mod:`tongue_fem.cholesky`, the package's own supernodal Cholesky in numba (no compiled
-    dependency): on the same operator numeric factor 29-31 ms against cholespy's 54-57 (plus a
-    35 ms analysis once per pattern), solve 0.31-0.35 ms alone but 10-15 % slower than cholespy's
-    inside the time loops (issue 16, README), hence second: what runs where the wheel is absent,
-    instead of SuperLU (twice its solve time).
+    dependency; the factors depend on the matrix and its node blocks, ``groups``, alone). On the
+    ICP tongue's Newton matrix (n = 2472, 170 k nonzeros, one core) the numeric factorisation takes
+    13-21 ms against cholespy's 48-57 (analysis and symbolic part included there; here a ~25 ms
+    analysis once per node-block pattern), a solve 0.33-0.36 ms alone as cholespy's, and inside
+    the time loops, where the factor no longer sits in the cache, at least as fast (it reads each
+    stored value once per solve: 4.1 MB). Measured in the preview, paper and static loops
+    (README, issue 16), hence the default;
+  - the ``cholespy`` wheel (CHOLMOD), where installed (the tests' extra: the comparison backend).
 
   When the matrix is not positive definite (CHOLMOD refuses it, the supernodal factor meets a
   non-positive pivot), the factorisation falls back to ``"lu"`` with the same options; ``kind``
