@@ -75,11 +75,16 @@ class Analysis:
 
 
 def pattern_key(A) -> bytes:
-    """A digest of the CSC pattern of A (shape, indptr, indices): equal patterns, equal keys."""
+    """A digest of the CSC pattern of A (shape, indptr, indices): equal patterns with equal index
+    dtypes, equal keys (an int32 and an int64 copy of one pattern are two keys of one analysis)."""
     h = hashlib.blake2b(digest_size=20)
     h.update(np.asarray(A.shape, np.int64).tobytes())
-    h.update(np.ascontiguousarray(A.indptr, np.int64).tobytes())
-    h.update(np.ascontiguousarray(A.indices, np.int64).tobytes())
+    for a in (A.indptr, A.indices):  # hashed as stored (no int64 copy), their dtype with them
+        a = np.ascontiguousarray(a)
+        if a.dtype not in (np.int32, np.int64):
+            a = a.astype(np.int64)
+        h.update(a.dtype.str.encode())
+        h.update(memoryview(a).cast("B"))
     return h.digest()
 
 
