@@ -263,3 +263,72 @@ def test_pattern_key_tells_patterns_apart():
     B[0, A.shape[0] - 1] = B[A.shape[0] - 1, 0] = 1e-3
     assert symbolic.pattern_key(A) == symbolic.pattern_key(A.copy())
     assert symbolic.pattern_key(A) != symbolic.pattern_key(B.tocsc())
+
+
+def _supernodes_reference(parent, count, relax=symbolic.RELAX):
+    """Fundamental supernodes relaxed, in plain Python (the reference of K._supernodes)."""
+    n = len(parent)
+    nchild = np.bincount(parent[parent >= 0], minlength=n)
+    starts = [0] if n else []
+    for j in range(1, n):
+        if not (parent[j - 1] == j and count[j - 1] == count[j] + 1 and nchild[j] == 1):
+            starts.append(j)
+    first = starts + [n]
+    ns = len(first) - 1
+    cols = [first[s + 1] - first[s] for s in range(ns)]
+    rows = [int(count[first[s]]) for s in range(ns)]
+    zeros, keep, prev = [0] * ns, [True] * ns, [s - 1 for s in range(ns)]
+    for s in range(1, ns):
+        c = prev[s]
+        if c < 0:
+            continue
+        last_c = first[s] - 1
+        if parent[last_c] < first[s] or parent[last_c] >= first[s] + cols[s]:
+            continue
+        k, m = cols[c] + cols[s], cols[c] + rows[s]
+        z = zeros[c] + zeros[s] + cols[c] * (m - rows[c])
+        total = k * m - k * (k - 1) // 2
+        if any(k <= kc and z <= zc * total for kc, zc in relax):
+            keep[c] = False
+            cols[s], rows[s], zeros[s] = k, m, z
+            prev[s] = prev[c]
+    return np.array([first[s] - (cols[s] - (first[s + 1] - first[s])) for s in range(ns) if keep[s]] + [n])
+
+
+@pytest.mark.parametrize("make", [lambda: _spd(80, 0.04, 5), lambda: _spd(30, 0.08, 6, blocks=3), _mesh_matrix])
+def test_supernodes_kernel_matches_the_python_reference(make):
+    A = make()
+    an = SupernodalCholesky(A).analysis
+    U = sp.triu(A.toarray()[np.ix_(an.perm, an.perm)] != 0, format="csc")
+    U.sort_indices()
+    Up, Ui = U.indptr.astype(np.int64), U.indices.astype(np.int64)
+    parent = K._etree(A.shape[0], Up, Ui)
+    count = K._column_counts(A.shape[0], Up, Ui, parent)
+    rc = np.array([c for c, _ in symbolic.RELAX], np.int64)
+    rz = np.array([z for _, z in symbolic.RELAX], np.float64)
+    got = K._supernodes(parent, count, rc, rz)
+    np.testing.assert_array_equal(got, _supernodes_reference(parent, count))
+    np.testing.assert_array_equal(got, an.first)  # the analysis' own supernodes
+
+
+@pytest.mark.parametrize("close", [False, True])
+def test_symmetric_runs_kernel_is_the_pattern_of_a_plus_a_transpose_closed_under_node_blocks(close):
+    A = _spd(40, 0.05, 9, blocks=3).tolil()
+    A[5, 30] = 0.3  # one entry without its transpose
+    A = A.tocsc()
+    A.sort_indices()
+    n = A.shape[0]
+    g = np.arange(n) // 3
+    Pp, Pi, runs = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), g, n // 3, close)
+    S = (abs(A) + abs(A).T) != 0
+    if close:  # dense reference: block (a, b) full where any of its entries is
+        B = S.toarray().reshape(n // 3, 3, n // 3, 3).any(axis=(1, 3))
+        S = sp.csc_matrix(np.kron(B, np.ones((3, 3))) != 0)
+    S = sp.csc_matrix(S)
+    S.sort_indices()
+    np.testing.assert_array_equal(Pp, S.indptr)
+    np.testing.assert_array_equal(Pi, S.indices)
+    # column runs: consecutive columns of one pattern share a run
+    dense = S.toarray()
+    same = [np.array_equal(dense[:, j], dense[:, j - 1]) for j in range(1, n)]
+    np.testing.assert_array_equal(np.diff(runs) == 0, same)

@@ -297,6 +297,155 @@ def _assembly_map(n, Cp, Ci, iperm, first, snode, rp, ri, px):
     return amap
 
 
+@njit(cache=True)
+def _symmetric_runs(n, Ap, Ai, g, ng, close):
+    """The symmetric pattern the analysis reads, and its column runs: the pattern of A + A^T (Ap,
+    Ai: CSC, sorted), closed under node blocks when ``close`` (g (n,) the group of each row/column
+    in [0, ng): :func:`_block_closure`), with :func:`_column_runs` of it. Returns (Pp, Pi, runs);
+    one compiled entry for the steps before the ordering (each entry costs a cache load at a
+    process's first factorisation)."""
+    # A^T by a stable counting sort of the entries by row (rows of each column of A^T ascending)
+    tp, order = _bucket(Ai[:Ap[n]], n)
+    colof = _column_of(n, Ap)
+    ti = colof[order]
+    cnt = np.zeros(n + 1, np.int64)
+    for j in range(n):  # the merge of column j of A and of A^T (both sorted)
+        a, ae, b, be = Ap[j], Ap[j + 1], tp[j], tp[j + 1]
+        c = 0
+        while a < ae or b < be:
+            if b >= be or (a < ae and Ai[a] < ti[b]):
+                a += 1
+            elif a >= ae or ti[b] < Ai[a]:
+                b += 1
+            else:
+                a += 1
+                b += 1
+            c += 1
+        cnt[j + 1] = c
+    Sp = np.cumsum(cnt)
+    Si = np.empty(Sp[n], np.int64)
+    for j in range(n):
+        a, ae, b, be = Ap[j], Ap[j + 1], tp[j], tp[j + 1]
+        o = Sp[j]
+        while a < ae or b < be:
+            if b >= be or (a < ae and Ai[a] < ti[b]):
+                Si[o] = Ai[a]
+                a += 1
+            elif a >= ae or ti[b] < Ai[a]:
+                Si[o] = ti[b]
+                b += 1
+            else:
+                Si[o] = Ai[a]
+                a += 1
+                b += 1
+            o += 1
+    if close:
+        Sp, Si = _block_closure(n, Sp, Si, g, ng)
+    return Sp, Si, _column_runs(n, Sp, Si)
+
+
+@njit(cache=True)
+def _supernodes(parent, count, relax_cols, relax_zero):
+    """Fundamental supernodes, relaxed (Liu, Ng & Peyton 1993; the amalgamation of CHOLMOD's
+    nrelax / zrelax): column j + 1 joins j's supernode when j + 1 is j's parent, its only child, and
+    its column has one entry fewer; then supernode s absorbs the one numbered just before it when
+    that is its child and the merged supernode keeps few explicit zeros (k <= relax_cols[r] and
+    zeros <= relax_zero[r] x its entries for some r). Returns the first column of each, (ns + 1,)."""
+    n = len(parent)
+    nchild = np.zeros(n, np.int64)
+    for j in range(n):
+        if parent[j] >= 0:
+            nchild[parent[j]] += 1
+    first = np.empty(n + 1, np.int64)
+    ns = 0
+    if n:
+        first[0] = 0
+        ns = 1
+    for j in range(1, n):
+        if not (parent[j - 1] == j and count[j - 1] == count[j] + 1 and nchild[j] == 1):
+            first[ns] = j
+            ns += 1
+    first[ns] = n
+    cols = np.empty(ns, np.int64)
+    rows = np.empty(ns, np.int64)
+    zeros = np.zeros(ns, np.int64)
+    keep = np.ones(ns, np.bool_)
+    prev = np.empty(ns, np.int64)
+    for s in range(ns):
+        cols[s] = first[s + 1] - first[s]
+        rows[s] = count[first[s]]
+        prev[s] = s - 1
+    for s in range(1, ns):
+        c = prev[s]
+        if c < 0:
+            continue
+        last_c = first[s] - 1
+        if parent[last_c] < first[s] or parent[last_c] >= first[s] + cols[s]:
+            continue  # not the child of s
+        k = cols[c] + cols[s]
+        m = cols[c] + rows[s]
+        z = zeros[c] + zeros[s] + cols[c] * (m - rows[c])
+        total = k * m - k * (k - 1) // 2
+        merge = False
+        for r in range(len(relax_cols)):
+            if k <= relax_cols[r] and z <= relax_zero[r] * total:
+                merge = True
+        if merge:
+            keep[c] = False
+            cols[s] = k
+            rows[s] = m
+            zeros[s] = z
+            prev[s] = prev[c]
+    out = np.empty(ns + 1, np.int64)
+    t = 0
+    for s in range(ns):
+        if keep[s]:
+            out[t] = first[s] - (cols[s] - (first[s + 1] - first[s]))
+            t += 1
+    out[t] = n
+    return out[:t + 1].copy()
+
+
+@njit(cache=True)
+def _inverse(perm):
+    iperm = np.empty(len(perm), np.int64)
+    for i in range(len(perm)):
+        iperm[perm[i]] = i
+    return iperm
+
+
+@njit(cache=True)
+def _symbolic(n, Pp, Pi, perm0, Ap, Ai, relax_cols, relax_zero):
+    """Steps 2-4 of the analysis (:mod:`~tongue_fem.cholesky.symbolic`) in one compiled entry: the
+    elimination tree of the symmetric pattern (Pp, Pi) in the fill-reducing order perm0, its
+    postorder composed into perm, the tree and column counts in that order, the relaxed
+    supernodes, their row structures, the panel offsets and the assembly map of the CSC pattern
+    (Ap, Ai) (a pattern inside (Pp, Pi)). Returns (perm, iperm, first, snode, rp, ri, px, amap)."""
+    Up, Ui = _permuted_upper(n, Pp, Pi, perm0, _inverse(perm0))
+    post = _postorder(n, _etree(n, Up, Ui))
+    perm = perm0[post]
+    iperm = _inverse(perm)
+    Up, Ui = _permuted_upper(n, Pp, Pi, perm, iperm)
+    parent = _etree(n, Up, Ui)
+    count = _column_counts(n, Up, Ui, parent)
+    first = _supernodes(parent, count, relax_cols, relax_zero)
+    ns = len(first) - 1
+    snode = np.empty(n, np.int64)
+    for s in range(ns):
+        snode[first[s]:first[s + 1]] = s
+    sparent = np.full(ns, -1, np.int64)
+    for s in range(ns):
+        pl = parent[first[s + 1] - 1]
+        if pl >= 0:
+            sparent[s] = snode[pl]
+    rp, ri = _structures(n, Up, Ui, first, snode, sparent)
+    px = np.zeros(ns + 1, np.int64)
+    for s in range(ns):
+        px[s + 1] = px[s] + (first[s + 1] - first[s]) * (rp[s + 1] - rp[s])
+    amap = _assembly_map(n, Ap, Ai, iperm, first, snode, rp, ri, px)
+    return perm, iperm, first, snode, rp, ri, px, amap
+
+
 @njit(cache=True, inline="always")
 def _panel(Lx, base, m, k):
     """The Cholesky of one panel (m x k column-major at Lx[base]) by blocks of four columns: the

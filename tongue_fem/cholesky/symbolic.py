@@ -26,6 +26,12 @@ misses 16 entries of the ICP tongue's 169,920 that later steps have), and the fa
 depends on its node-block pattern alone (not on which pattern a run met first). Only the map of
 step 4 is made per stored pattern.
 
+Compiled entries: the kernels run as two of them, :func:`~tongue_fem.cholesky._kernels._symmetric_runs`
+(the pattern of A + A^T, closed, and its column runs) before the ordering and
+:func:`~tongue_fem.cholesky._kernels._symbolic` (steps 2-4) after it: each compiled entry costs a
+numba cache load at a process's first factorisation (3-17 ms each here; ten entries made the first
+analysis ~90 ms slower than the next).
+
 Array conventions: the pattern is that of a CSC matrix A (n, n) with sorted indices; ``perm`` (n,)
 maps permuted positions to original ones (A_perm = A[perm][:, perm]), ``iperm`` its inverse.
 """
@@ -108,55 +114,54 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
     a run refactorises the same pattern many times). groups : (n,) int64, the node of each row and
     column, or None: the analysis of A's pattern closed under node blocks (module docstring), with
     the assembly map of A's own pattern."""
-    if groups is None:
-        return _cached(pattern_key(A), lambda: _analyse(A))
-    groups = np.ascontiguousarray(groups, np.int64)
-    if groups.shape != (A.shape[0],):
-        raise ValueError(f"groups: expected ({A.shape[0]},), got {groups.shape}")
+    A = sp.csc_matrix(A)
+    if not A.has_sorted_indices:
+        A = A.sorted_indices()
+    n = A.shape[0]
     h = hashlib.blake2b(pattern_key(A), digest_size=20)
-    h.update(groups.tobytes())
+    if groups is not None:
+        groups = np.ascontiguousarray(groups, np.int64)
+        if groups.shape != (n,):
+            raise ValueError(f"groups: expected ({n},), got {groups.shape}")
+        h.update(groups.tobytes())
 
     def make() -> Analysis:
-        C = _block_closure(A, groups)
-        base = _cached(pattern_key(C), lambda: _analyse(C))
-        if C.nnz == A.nnz:  # A's pattern is closed already: the same map
-            return base
-        amap = K._assembly_map(base.n, A.indptr.astype(np.int64), A.indices.astype(np.int64), base.iperm,
-                               base.first, base.snode, base.rp, base.ri, base.px)
+        Ap, Ai = A.indptr.astype(np.int64), A.indices.astype(np.int64)
+        if groups is None:
+            g, ng = np.zeros(n, np.int64), 1
+        else:
+            _, g = np.unique(groups, return_inverse=True)
+            g, ng = g.astype(np.int64), int(g.max()) + 1 if n else 0
+        Pp, Pi, runs = K._symmetric_runs(n, Ap, Ai, g, ng, groups is not None)
+        hp = hashlib.blake2b(digest_size=20)
+        hp.update(memoryview(Pp).cast("B"))
+        hp.update(memoryview(Pi).cast("B"))
+        first_map = []  # the assembly map comes with the analysis of the pattern's first matrix
+
+        def base() -> Analysis:
+            an = _analyse(n, Pp, Pi, runs, Ap, Ai)
+            first_map.append(True)
+            return an
+
+        an = _cached(b"P" + hp.digest(), base)
+        if first_map:
+            return an
+        amap = K._assembly_map(n, Ap, Ai, an.iperm, an.first, an.snode, an.rp, an.ri, an.px)
         amap.setflags(write=False)
-        return replace(base, amap=amap)
+        return replace(an, amap=amap)
 
     return _cached(h.digest(), make)
 
 
-def _block_closure(A, groups: np.ndarray) -> sp.csc_matrix:
-    """The pattern of A closed under node blocks (ones, CSC, sorted): entry (i, j) for every i of
-    group a and j of group b where A has an entry in block (a, b)."""
-    n = A.shape[0]
-    _, g = np.unique(groups, return_inverse=True)
-    Cp, Ci = K._block_closure(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), g.astype(np.int64),
-                              int(g.max()) + 1 if n else 0)
-    return sp.csc_matrix((np.ones(len(Ci)), Ci, Cp), shape=A.shape)
-
-
-def _symmetric_pattern(A) -> sp.csc_matrix:
-    """The pattern of A + A^T as a CSC matrix of ones-or-twos, sorted (steps 1 and 2 read it)."""
-    P = sp.csc_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
-    P = (P + P.T).tocsc()
-    P.sort_indices()
-    return P
-
-
-def _ordering(P) -> np.ndarray:
-    """SuperLU's MMD ordering on A^T + A (step 1; P its pattern, :func:`_symmetric_pattern`), as
-    perm (new -> old), computed on the quotient graph of the column runs with identical patterns
-    (a node's three degrees of freedom: about ten times fewer entries) and expanded run by run.
-    SuperLU's perm_c gives the new position of each column, so the group order is its inverse."""
+def _ordering(n, Pp, Pi, group) -> np.ndarray:
+    """SuperLU's MMD ordering on A^T + A (step 1; Pp, Pi its pattern) as perm (new -> old),
+    computed on the quotient graph of the column runs with identical patterns (``group``: a
+    node's degrees of freedom, about ten times fewer entries) and expanded run by run. SuperLU's
+    perm_c gives the new position of each column, so the group order is its inverse."""
     import scipy.sparse.linalg as spla
 
-    n = P.shape[0]
-    group = K._column_runs(n, P.indptr.astype(np.int64), P.indices.astype(np.int64))
     ng = int(group[-1]) + 1 if n else 0
+    P = sp.csc_matrix((np.ones(len(Pi)), Pi, Pp), shape=(n, n))
     G = sp.csc_matrix((np.ones(n), group, np.arange(n + 1)), shape=(ng, n))  # group x column
     Q = (G @ P @ G.T).tocsc()
     Q.data[:] = -1.0
@@ -168,77 +173,16 @@ def _ordering(P) -> np.ndarray:
     return np.argsort(rank[group], kind="stable").astype(np.int64)
 
 
-def _upper(P, perm):
-    """The upper triangle of the symmetric pattern P permuted (P[perm][:, perm]) in CSC form,
-    sorted (the kernels' input): (indptr, indices) int64."""
-    n = P.shape[0]
-    iperm = np.empty(n, np.int64)
-    iperm[perm] = np.arange(n, dtype=np.int64)
-    return K._permuted_upper(n, P.indptr.astype(np.int64), P.indices.astype(np.int64),
-                             np.ascontiguousarray(perm, np.int64), iperm)
-
-
-def _supernodes(parent: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Fundamental supernodes, relaxed (step 3): the first column of each, as (ns + 1,) int64."""
-    n = len(parent)
-    nchild = np.bincount(parent[parent >= 0], minlength=n)
-    starts = [0]
-    for j in range(1, n):
-        if not (parent[j - 1] == j and count[j - 1] == count[j] + 1 and nchild[j] == 1):
-            starts.append(j)
-    first = np.asarray(starts + [n], np.int64)
-    # relaxed amalgamation: supernode s absorbs s - 1 when s - 1 is its child (adjacent in the postorder)
-    ns = len(first) - 1
-    cols = list(np.diff(first))
-    rows = [int(count[first[s]]) for s in range(ns)]  # m_s: the count of the first column
-    zeros = [0] * ns
-    keep = [True] * ns
-    prev = [s - 1 for s in range(ns)]  # the live supernode before s
-    for s in range(1, ns):
-        c = prev[s]
-        if c < 0:
-            continue
-        last_c = first[s] - 1
-        if parent[last_c] < first[s] or parent[last_c] >= first[s] + cols[s]:
-            continue  # not the child of s
-        k = cols[c] + cols[s]
-        m = cols[c] + rows[s]
-        z = zeros[c] + zeros[s] + cols[c] * (m - rows[c])
-        total = k * m - k * (k - 1) // 2
-        if any(k <= kc and z <= zc * total for kc, zc in RELAX):
-            keep[c] = False
-            cols[s], rows[s], zeros[s] = k, m, z
-            prev[s] = prev[c]
-    firsts = [int(first[s]) - (cols[s] - int(first[s + 1] - first[s])) for s in range(ns) if keep[s]]
-    return np.asarray(firsts + [n], np.int64)
-
-
-def _analyse(A) -> Analysis:
-    A = sp.csc_matrix(A)
-    A.sort_indices()
-    n = A.shape[0]
-    P = _symmetric_pattern(A)
-    perm0 = _ordering(P)
-    Ap, Ai = _upper(P, perm0)
-    parent = K._etree(n, Ap, Ai)
-    post = K._postorder(n, parent)
-    perm = perm0[post]
-    Ap, Ai = _upper(P, perm)
-    parent = K._etree(n, Ap, Ai)
-    count = K._column_counts(n, Ap, Ai, parent)
-    first = _supernodes(parent, count)
-    ns = len(first) - 1
-    snode = np.repeat(np.arange(ns, dtype=np.int64), np.diff(first))
-    last = first[1:] - 1
-    sparent = np.where(parent[last] >= 0, snode[np.maximum(parent[last], 0)], -1).astype(np.int64)
-    rp, ri = K._structures(n, Ap, Ai, first, snode, sparent)
+def _analyse(n, Pp, Pi, runs, Ap, Ai) -> Analysis:
+    """Steps 1-4 on the symmetric pattern (Pp, Pi) with its column runs: the ordering (SciPy),
+    then one compiled kernel (:func:`~tongue_fem.cholesky._kernels._symbolic`), the assembly map
+    being that of the CSC pattern (Ap, Ai)."""
+    perm0 = _ordering(n, Pp, Pi, runs)
+    rc = np.array([c for c, _ in RELAX], np.int64)
+    rz = np.array([z for _, z in RELAX], np.float64)
+    perm, iperm, first, snode, rp, ri, px, amap = K._symbolic(n, Pp, Pi, perm0, Ap, Ai, rc, rz)
     k = np.diff(first)
     m = np.diff(rp)
-    px = np.zeros(ns + 1, np.int64)
-    np.cumsum(k * m, out=px[1:])
-    iperm = np.empty(n, np.int64)
-    iperm[perm] = np.arange(n, dtype=np.int64)
-    amap = K._assembly_map(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), iperm, first, snode, rp, ri, px)
     nnz_L = int(np.sum(k * m - k * (k - 1) // 2))
     for a in (perm, iperm, first, snode, rp, ri, px, amap):
         a.setflags(write=False)
