@@ -332,3 +332,25 @@ def test_symmetric_runs_kernel_is_the_pattern_of_a_plus_a_transpose_closed_under
     dense = S.toarray()
     same = [np.array_equal(dense[:, j], dense[:, j - 1]) for j in range(1, n)]
     np.testing.assert_array_equal(np.diff(runs) == 0, same)
+
+
+@pytest.mark.parametrize("make", [lambda: _spd(80, 0.04, 5), lambda: _spd(30, 0.08, 6, blocks=3), _mesh_matrix])
+def test_the_ordering_is_superlus_mmd_of_the_full_factorisation(make):
+    """The ordering comes from an incomplete factorisation that drops every entry: SuperLU orders
+    the columns before factorising, so perm_c is that of the complete splu."""
+    import scipy.sparse.linalg as spla
+
+    A = make()
+    n = A.shape[0]
+    Pp, Pi, runs = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                                     np.zeros(n, np.int64), 1, False)
+    ng = int(runs[-1]) + 1
+    P = sp.csc_matrix((np.ones(len(Pi)), Pi, Pp), shape=(n, n))
+    G = sp.csc_matrix((np.ones(n), runs, np.arange(n + 1)), shape=(ng, n))
+    Q = (G @ P @ G.T).tocsc()
+    Q.data[:] = -1.0
+    Q = (Q + sp.diags(np.full(ng, float(Q.getnnz(axis=0).max() + 2)))).tocsc()
+    lu = spla.splu(Q, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    rank = np.empty(ng, np.int64)
+    rank[np.argsort(np.asarray(lu.perm_c, np.int64))] = np.arange(ng)
+    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs), np.argsort(rank[runs], kind="stable"))

@@ -6,8 +6,9 @@ SIAM J. Matrix Anal. Appl. 14, 1993, for supernodes):
 
 1. a fill-reducing ordering: SuperLU's multiple minimum degree on A^T + A (``MMD_AT_PLUS_A``,
    the same ordering the SciPy fallback uses) of the quotient graph of runs of columns with one
-   pattern (a node's degrees of freedom), taken from a factorisation of a diagonally dominant
-   matrix of that graph (so that it needs no pivoting);
+   pattern (a node's degrees of freedom), taken from an incomplete factorisation (every entry
+   dropped: only the ordering is wanted) of a diagonally dominant matrix of that graph (so that it
+   needs no pivoting);
 2. the elimination tree of the permuted matrix and its postorder (which makes every supernode a
    run of consecutive columns); the ordering is the composition;
 3. column counts of L from the row subtrees; fundamental supernodes (column j + 1 joins j's when
@@ -166,7 +167,12 @@ def _ordering(n, Pp, Pi, group) -> np.ndarray:
     Q = (G @ P @ G.T).tocsc()
     Q.data[:] = -1.0
     Q = (Q + sp.diags(np.full(ng, float(Q.getnnz(axis=0).max() + 2)))).tocsc()
-    lu = spla.splu(Q, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    try:  # the ordering without the full factorisation: an incomplete one that drops every entry
+        # (SuperLU orders the columns before either; ICP tongue: 2.1 against 5.4 ms)
+        lu = spla.spilu(Q, drop_tol=1e300, fill_factor=1, **opts)
+    except RuntimeError:  # pragma: no cover - the diagonally dominant Q factorises
+        lu = spla.splu(Q, **opts)
     order = np.argsort(np.asarray(lu.perm_c, np.int64))
     rank = np.empty(ng, np.int64)
     rank[order] = np.arange(ng, dtype=np.int64)
