@@ -565,8 +565,14 @@ def _factorise(n, Ax, amap, first, snode, rp, ri, px, Lx, W):
             tcol = Lx[o:o + mt]
             Ra = R[k + a:m]
             Wa = W[a * q + a:(a + 1) * q]
-            for i in range(q - a):
-                tcol[rowpos[Ra[i]]] -= Wa[i]
+            p0 = rowpos[Ra[0]]
+            if rowpos[Ra[q - a - 1]] - p0 == q - a - 1:  # the rows are consecutive in t's structure
+                tc = tcol[p0:p0 + q - a]
+                for i in range(q - a):
+                    tc[i] -= Wa[i]
+            else:
+                for i in range(q - a):
+                    tcol[rowpos[Ra[i]]] -= Wa[i]
     return -1
 
 
