@@ -15,14 +15,13 @@ quadratic convergence and the adjoint K^T psi = dJ/dx is exact with the same fac
 The factors of K: K is symmetric at an equilibrium and nearly so along Newton's path (the rigid
 regions' geometric block is symmetric only where the forces balance; relative asymmetry 1e-7 to
 1e-10 measured on the paper scenes) and positive definite there. So K's symmetric part
-S = (K + K^T) / 2 is factorised by a sparse Cholesky (cholespy, else the package's supernodal one:
-:mod:`~tongue_fem.integrators.factorisation`;
-on the ICP tongue a solve takes 0.6 ms against SuperLU's 2.3 ms, the factorisation 0.12 s
-against 0.2 s, one core) when K is symmetric to ``ASYMMETRY_LIMIT`` of its largest entry;
+S = (K + K^T) / 2 is factorised by a sparse Cholesky (the package's supernodal one, analysed by
+node blocks, ``groups``; cholespy on request: :mod:`~tongue_fem.integrators.factorisation`;
+on the ICP tongue a solve takes 0.6-0.8 ms against SuperLU's 2.3 ms, the numeric factorisation
+~22 ms, one core) when K is symmetric to ``ASYMMETRY_LIMIT`` of its largest entry;
 K^-1 b is then S^-1 b refined on K (x <- x + S^-1 (b - K x)) to ``REFINE_RTOL``, exact as the LU
 solve is (K symmetric: no refinement). GMRES's preconditioner (:meth:`precondition`) takes the
-unrefined S^-1 (a fixed linear map near J^-1 is all it needs). Without the wheel the package's
-supernodal Cholesky factorises S (:mod:`tongue_fem.cholesky`); where S is not positive definite or
+unrefined S^-1 (a fixed linear map near J^-1 is all it needs). Where S is not positive definite or
 K too far from symmetric, or where the refinement does not contract, SuperLU factorises K.
 """
 from __future__ import annotations

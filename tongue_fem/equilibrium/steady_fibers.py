@@ -138,7 +138,7 @@ class SteadyFibers:
         """sum_i weights_i g_i as a nodal field (n_nodes, 3): with weights = k_i / F_ref, the
         gradient of a muscle's normalised activation; with T_i, minus the fiber force."""
         wg = weights[self.chain_fiber][:, None] * fs.g
-        # np.bincount sums each node's terms in their order, as np.add.at does (the same bits, ~8x faster)
+        # np.bincount sums each node's terms in their order, as np.add.at does (the same bits; ICP: 22 against 101 us)
         return np.stack([np.bincount(self.chain_node, weights=wg[:, k], minlength=n_nodes) for k in range(3)], axis=1)
 
     def muscle_gradients(self, fs: FiberState, muscles, n_nodes: int) -> list:

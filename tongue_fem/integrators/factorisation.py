@@ -51,8 +51,8 @@ BACKEND_ENV = "TONGUE_FEM_CHOLESKY"
 
 def cholesky_backend() -> str:
     """The Cholesky backend in use: ``TONGUE_FEM_CHOLESKY`` (auto | cholespy | supernodal), auto
-    being cholespy where the wheel is installed, else supernodal. Raises ValueError naming the
-    variable for another value, or for cholespy without the wheel."""
+    being supernodal (the package's own: module docstring). Raises ValueError naming the variable
+    for another value, or for cholespy without the wheel."""
     v = os.environ.get(BACKEND_ENV, "auto").strip().lower() or "auto"
     if v == "auto":
         return "supernodal"
