@@ -123,14 +123,28 @@ def main():
                       "contour_rms_mm": CONTOUR_RMS_LIMIT_MM, "nodal_max_mm": NODAL_MAX_LIMIT_MM},
            "threads": 1, "note": "shared 2-core machine with other sessions: timings preliminary",
            "load_average_start": load_average()}
+    import time
+
+    stamp = time.strftime("%Y-%m-%d")
     if not a.skip_inverse and icp:
         out["inverse"] = bench_inverse(icp)
+        out["inverse_run"] = f"{stamp}, load average at start {out['load_average_start']:.2f}"
     if not a.skip_static:
         out["static"] = bench_static(sources)
+        out["static_run"] = f"{stamp}, load average at start {out['load_average_start']:.2f}"
     out["pitch"] = pitch_verdicts()
     res = ROOT / "scripts" / "results"
     res.mkdir(parents=True, exist_ok=True)
-    (res / "bench_inverse.json").write_text(json.dumps(out, indent=2) + "\n")
+    path = res / "bench_inverse.json"
+    if path.is_file() and (a.skip_inverse or a.skip_static):
+        # a partial run keeps the other section of the last full one, each section with its own run
+        old = json.loads(path.read_text())
+        for k in ("inverse", "static"):
+            if k not in out and k in old:
+                out[k] = old[k]
+                out[f"{k}_run"] = old.get(f"{k}_run", f"an earlier run (load average at start "
+                                                         f"{old.get('load_average_start')})")
+    path.write_text(json.dumps(out, indent=2) + "\n")
 
 
 if __name__ == "__main__":
