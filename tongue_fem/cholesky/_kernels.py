@@ -45,6 +45,15 @@ def _bucket(keys, nb):
 
 
 @njit(cache=True)
+def _transpose(n, Ap, Ai):
+    """The pattern of A^T (CSC (Ap, Ai) with sorted rows): (Tp, Ti), rows sorted in each column,
+    by a stable counting sort of A's entries by row (column i of A^T holds the columns of A's row i
+    in order)."""
+    Tp, by_row = _bucket(Ai[:Ap[n]], n)
+    return Tp, _column_of(n, Ap)[by_row]
+
+
+@njit(cache=True)
 def _permuted_upper(n, Pp, Pi, perm, iperm):
     """The upper triangle of a symmetric pattern (Pp, Pi: CSC, both triangles) permuted, P[perm][:,
     perm] (iperm the inverse of perm): (Up, Ui) CSC with sorted rows, by two stable counting sorts
@@ -239,8 +248,7 @@ def _structures(n, Ap, Ai, first, snode, sparent):
     mark = np.full(n, -1, np.int64)
     # A's lower rows by column: row i of the upper triangle of column j is row j of column i
     # (entries bucketed by their row, in column order: column i of the lower triangle, rows j >= i)
-    lp, by_row = _bucket(Ai[:Ap[n]], n)
-    li = _column_of(n, Ap)[by_row]
+    lp, li = _transpose(n, Ap, Ai)
     sizes = np.empty(ns, np.int64)
     buf = np.empty(n, np.int64)
     chunks = []
@@ -304,41 +312,30 @@ def _symmetric_runs(n, Ap, Ai, g, ng, close):
     in [0, ng): :func:`_block_closure`), with :func:`_column_runs` of it. Returns (Pp, Pi, runs);
     one compiled entry for the steps before the ordering (each entry costs a cache load at a
     process's first factorisation)."""
-    # A^T by a stable counting sort of the entries by row (rows of each column of A^T ascending)
-    tp, order = _bucket(Ai[:Ap[n]], n)
-    colof = _column_of(n, Ap)
-    ti = colof[order]
+    tp, ti = _transpose(n, Ap, Ai)
+    buf = np.empty(2 * Ap[n], np.int64)  # column j's union at buf[Ap[j] + tp[j]:], compacted below
     cnt = np.zeros(n + 1, np.int64)
     for j in range(n):  # the merge of column j of A and of A^T (both sorted)
         a, ae, b, be = Ap[j], Ap[j + 1], tp[j], tp[j + 1]
-        c = 0
+        o0 = Ap[j] + tp[j]
+        o = o0
         while a < ae or b < be:
             if b >= be or (a < ae and Ai[a] < ti[b]):
+                buf[o] = Ai[a]
                 a += 1
             elif a >= ae or ti[b] < Ai[a]:
+                buf[o] = ti[b]
                 b += 1
             else:
-                a += 1
-                b += 1
-            c += 1
-        cnt[j + 1] = c
-    Sp = np.cumsum(cnt)
-    Si = np.empty(Sp[n], np.int64)
-    for j in range(n):
-        a, ae, b, be = Ap[j], Ap[j + 1], tp[j], tp[j + 1]
-        o = Sp[j]
-        while a < ae or b < be:
-            if b >= be or (a < ae and Ai[a] < ti[b]):
-                Si[o] = Ai[a]
-                a += 1
-            elif a >= ae or ti[b] < Ai[a]:
-                Si[o] = ti[b]
-                b += 1
-            else:
-                Si[o] = Ai[a]
+                buf[o] = Ai[a]
                 a += 1
                 b += 1
             o += 1
+        cnt[j + 1] = o - o0
+    Sp = np.cumsum(cnt)
+    Si = np.empty(Sp[n], np.int64)
+    for j in range(n):
+        Si[Sp[j]:Sp[j + 1]] = buf[Ap[j] + tp[j]:Ap[j] + tp[j] + cnt[j + 1]]
     if close:
         Sp, Si = _block_closure(n, Sp, Si, g, ng)
     return Sp, Si, _column_runs(n, Sp, Si)
