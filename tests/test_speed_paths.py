@@ -151,3 +151,69 @@ def test_without_the_wheel_the_supernodal_backend_runs_a_scene_as_cholespy_does(
     u = np.abs(out["cholespy"] - m.X).max()
     assert u > 0
     np.testing.assert_allclose(out["supernodal"], out["cholespy"], rtol=0, atol=1e-8 * u)
+
+
+def _bits(M):
+    M = sp.csc_matrix(M, copy=True)
+    M.eliminate_zeros()
+    M.sort_indices()
+    return M.indptr.tolist(), M.indices.tolist(), M.data.view(np.int64).tolist()
+
+
+@pytest.mark.parametrize("case", ["symmetric", "nearly", "nonsymmetric", "cancelling", "structural", "unsorted", "nan"])
+def test_symmetrised_has_the_verdict_of_is_symmetric_and_the_bits_of_scipys_symmetric_part(case):
+    from tongue_fem.integrators.factorisation import symmetrised
+
+    rng = np.random.default_rng(3)
+    B = sp.random(40, 40, density=0.12, random_state=4, format="csc") + sp.eye(40)
+    A = (B + B.T).tocsc()
+    A.data = rng.standard_normal(A.nnz)
+    A = (A + A.T).tocsc()  # values symmetric, pattern symmetric
+    if case == "nearly":
+        A.data = A.data * (1 + 1e-15 * rng.standard_normal(A.nnz))
+    elif case in ("nonsymmetric", "unsorted"):
+        A.data = A.data + 1e-3 * rng.standard_normal(A.nnz)
+    elif case == "cancelling":  # one pair sums to exactly zero: SciPy drops it, symmetrised keeps a 0
+        A.data = A.data + 1e-3 * rng.standard_normal(A.nnz)
+        j = 3
+        p = A.indptr[j] + (1 if A.indices[A.indptr[j]] == j else 0)
+        i = A.indices[p]
+        q = A.indptr[i] + int(np.flatnonzero(A.indices[A.indptr[i]:A.indptr[i + 1]] == j)[0])
+        A.data[q] = -A.data[p]
+    elif case == "structural":  # an entry without its mirror: the SciPy path
+        A = A.tolil()
+        A[0, 39] = 0.5 if A[39, 0] == 0 else A[0, 39]
+        A[39, 0] = 0.0
+        A = A.tocsc()
+        A.eliminate_zeros()
+    elif case == "nan":
+        A.data[5] = np.nan
+    if case == "unsorted":
+        A = (A.T.tocsr() @ sp.eye(40, format="csc")).tocsc()  # a product: unsorted indices
+        A.has_sorted_indices = False
+    ref = A.copy()
+    sym, S = symmetrised(A)
+    assert sym == is_symmetric(ref)
+    assert _bits(S) == _bits(((ref + ref.T) * 0.5).tocsc())
+    if case == "cancelling":
+        assert S.nnz == ref.nnz  # the cancelled pair stays, as explicit zeros
+    assert (A != ref).nnz == 0 or case == "nan"  # A itself keeps its values (sorted in place)
+
+
+def test_the_analysis_digest_is_reused_only_for_the_same_pattern_and_node_blocks():
+    from tongue_fem.cholesky import symbolic
+
+    B = sp.random(30, 30, density=0.1, random_state=1, format="csc")
+    A = (B @ B.T + 30 * sp.eye(30)).tocsc()
+    A.sort_indices()
+    g = np.arange(30) // 3
+    a1 = symbolic.analyse(A, g)
+    assert symbolic._last_digest(A.copy(), g) is not None
+    assert symbolic.analyse(A.copy(), g) is a1
+    C = A.tolil()
+    C[0, 29] = C[29, 0] = 1e-3
+    C = C.tocsc()
+    assert symbolic._last_digest(C, g) is None  # another pattern: hashed again
+    assert symbolic.analyse(C, g) is not a1
+    assert symbolic._last_digest(C, g[::-1].copy()) is None  # other node blocks: hashed again
+    assert symbolic.analyse(A, None) is not a1

@@ -119,12 +119,17 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
     if not A.has_sorted_indices:
         A = A.sorted_indices()
     n = A.shape[0]
-    h = hashlib.blake2b(pattern_key(A), digest_size=20)
     if groups is not None:
         groups = np.ascontiguousarray(groups, np.int64)
         if groups.shape != (n,):
             raise ValueError(f"groups: expected ({n},), got {groups.shape}")
-        h.update(groups.tobytes())
+    digest = _last_digest(A, groups)
+    if digest is None:
+        h = hashlib.blake2b(pattern_key(A), digest_size=20)
+        if groups is not None:
+            h.update(groups.tobytes())
+        digest = h.digest()
+        _remember(A, groups, digest)
 
     def make() -> Analysis:
         Ap, Ai = A.indptr.astype(np.int64), A.indices.astype(np.int64)
@@ -151,7 +156,29 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
         amap.setflags(write=False)
         return replace(an, amap=amap)
 
-    return _cached(h.digest(), make)
+    return _cached(digest, make)
+
+
+_LAST: list = []  # [(indptr, indices, groups, digest)] of the last pattern hashed (copies)
+
+
+def _last_digest(A, groups) -> bytes | None:
+    """The digest of A's pattern and ``groups`` when they equal the last ones hashed (a run's
+    refactorisations: comparing the arrays costs ~0.1 ms where hashing them cost ~1 ms), else None."""
+    with _LOCK:
+        if not _LAST:
+            return None
+        p, i, g, digest = _LAST[0]
+    same = (A.indptr.dtype == p.dtype and A.indices.dtype == i.dtype and len(A.indptr) == len(p)
+            and len(A.indices) == len(i) and (g is None) == (groups is None)
+            and np.array_equal(A.indptr, p) and np.array_equal(A.indices, i)
+            and (g is None or np.array_equal(groups, g)))
+    return digest if same else None
+
+
+def _remember(A, groups, digest: bytes) -> None:
+    with _LOCK:
+        _LAST[:] = [(A.indptr.copy(), A.indices.copy(), None if groups is None else groups.copy(), digest)]
 
 
 def _ordering(n, Pp, Pi, group) -> np.ndarray:

@@ -24,3 +24,35 @@ def _positions(P, row_ptr, n, keys):
                 hi = mid
         out[q] = lo if lo < row_ptr[r + 1] and P[lo] == key else -1
     return out
+
+
+@njit(cache=True)
+def _symmetric_part(indptr, indices, data, out):
+    """For a CSC (or CSR) matrix A with sorted indices: (structurally symmetric, max |a_ij - a_ji|,
+    max |a_ij|, a NaN seen) and, when structurally symmetric, out = the values of (A + A^T) / 2 on
+    A's own pattern, each (a_ij + a_ji) * 0.5 (the bits of SciPy's ``(A + A.T) * 0.5``: addition
+    commutes exactly). The partner of entry p = (i, j) is found by the transpose's counting walk:
+    taking the columns j in order, the next unread slot of column i holds row j when the pattern
+    is symmetric (checked entry by entry: False as soon as a slot holds another row)."""
+    n = indptr.shape[0] - 1
+    nxt = indptr[:-1].copy()
+    dmax = 0.0
+    amax = 0.0
+    nan = False
+    for j in range(n):
+        for p in range(indptr[j], indptr[j + 1]):
+            i = indices[p]
+            q = nxt[i]
+            if q >= indptr[i + 1] or indices[q] != j:
+                return False, dmax, amax, nan
+            nxt[i] = q + 1
+            a, b = data[p], data[q]
+            d = abs(a - b)
+            if not (d == d and a == a):
+                nan = True
+            if d > dmax:
+                dmax = d
+            if abs(a) > amax:
+                amax = abs(a)
+            out[p] = (a + b) * 0.5
+    return True, dmax, amax, nan

@@ -75,6 +75,29 @@ def is_symmetric(A, rtol: float = 1e-13) -> bool:
     return float(np.max(np.abs(D.data))) <= rtol * float(np.max(np.abs(A.data)))
 
 
+def symmetrised(A, rtol: float = 1e-13):
+    """(whether A is symmetric to ``rtol`` (:func:`is_symmetric`), (A + A^T) / 2 CSC) for a square
+    sparse A, in one pass of a kernel where A is CSC with sorted indices and a symmetric pattern
+    (the Newton matrices of an FE mesh): the verdict and the values of :func:`is_symmetric` and
+    SciPy's ``((A + A.T) * 0.5).tocsc()``, bit for bit, kept on A's pattern (an entry whose two
+    values cancel stays as an explicit zero, where SciPy's sum drops it: the factor sees the same
+    values). Otherwise, those two SciPy expressions. A CSC matrix's indices are sorted in place
+    first (the same matrix; the Cholesky's analysis sorts them anyway)."""
+    if (sp.isspmatrix_csc(A) or isinstance(A, sp.csc_array)) and A.shape[0] == A.shape[1]:
+        if not A.has_sorted_indices:
+            A.sort_indices()
+        from ._pattern_kernels import _symmetric_part
+
+        out = np.empty(len(A.data))
+        ok, dmax, amax, nan = _symmetric_part(A.indptr, A.indices, np.ascontiguousarray(A.data, dtype=np.float64), out)
+        if ok:
+            sym = (not nan) and (dmax == 0.0 or dmax <= rtol * amax)
+            S = sp.csc_matrix((out, A.indices.copy(), A.indptr.copy()), shape=A.shape)
+            S.has_sorted_indices = True
+            return sym, S
+    return is_symmetric(A, rtol), ((A + A.T) * 0.5).tocsc()
+
+
 def _flush_c_stdio() -> None:
     try:
         import ctypes

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SimulationError
-from .factorisation import HAVE_CHOLESKY, Factorisation, is_symmetric
+from .factorisation import HAVE_CHOLESKY, Factorisation, symmetrised
 
 
 @dataclass(frozen=True)
@@ -131,10 +131,11 @@ def _factorise(problem, s, key, nodal, memory: NewtonMemory, where: Where, mode:
         memory.factor = Factorisation(J, "identity", key=key, rotations=rot)
     else:
         kind = "lu"
-        if is_symmetric(J):
+        symmetric, S = symmetrised(J)  # one pass: the verdict of is_symmetric and (J + J^T) / 2
+        if symmetric:
             kind = "cholesky"
         elif mode == "modified" and HAVE_CHOLESKY:
-            J, kind = ((J + J.T) * 0.5).tocsc(), "cholesky"
+            J, kind = S, "cholesky"
         try:
             memory.factor = Factorisation(J, kind, dict(permc_spec="MMD_AT_PLUS_A", options=dict(SymmetricMode=True)),
                                           key=key, rotations=rot, groups=problem.dofs.groups)
