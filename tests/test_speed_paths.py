@@ -217,3 +217,36 @@ def test_the_analysis_digest_is_reused_only_for_the_same_pattern_and_node_blocks
     assert symbolic.analyse(C, g) is not a1
     assert symbolic._last_digest(C, g[::-1].copy()) is None  # other node blocks: hashed again
     assert symbolic.analyse(A, None) is not a1
+
+
+@pytest.mark.parametrize("w0", [0.0, -0.25])
+def test_dynamic_residual_kernel_has_the_bits_of_the_numpy_residual(w0):
+    from tongue_fem.integrators import _step_kernels as SK
+    from tongue_fem.integrators.damping import Damping
+    from tongue_fem.integrators.rigid import norm_of_squares
+
+    m = _model_with_rigid_end()
+    d = DofMap(m)
+    s = m.initial_state()
+    rng = np.random.default_rng(7)
+    n = m.n_nodes
+    s.x[:] = s.x + 1e-4 * rng.standard_normal(s.x.shape)
+    dm = Damping(m.mass, 3.0, 2e-3, m.tangent(m.initial_state(), m.passive_control()))
+    v1, a1, fe, fc, fnc, Cv0, f0 = (rng.standard_normal((n, 3)) for _ in range(7))
+    w1 = 1.0 + w0
+    # the residual as NumPy wrote it (implicit._DynamicStep.residual before the kernel)
+    f = fe + fc + fnc
+    Ma_ref = m.mass[:, None] * a1
+    Cv_ref = dm.force(v1)
+    r_ref = Ma_ref + w1 * (Cv_ref - f)
+    if w0 != 0.0:
+        r_ref += w0 * (Cv0 - f0)
+    scale_ref = d.projected_norm([Ma_ref, Cv_ref, fe, fc + fnc], s)
+    R_ref = d.project(r_ref, s)
+    Ma, Cv, r, buf = (np.empty((n, 3)) for _ in range(4))
+    R, out, sq = np.empty(d.n_gen), np.empty(d.n_gen), np.empty(4)
+    SK._dynamic_residual(*dm._csr, dm.alpha, dm.beta, dm.mass, m.mass, v1, a1, fe, fc, fnc, w1, w0, Cv0, f0,
+                         d.free_dofs, d._nodes_ptr, d._nodes, s.x, d._coms(s), d.weights, Ma, Cv, r, R, buf, out, sq)
+    for got, ref in ((Ma, Ma_ref), (Cv, Cv_ref), (r, r_ref), (R, R_ref)):
+        np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
+    assert norm_of_squares(sq) == scale_ref and scale_ref > 0

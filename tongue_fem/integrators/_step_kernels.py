@@ -1,5 +1,6 @@
-"""Numba kernels of the damping products and the central-difference step's array work (private;
-wrappers in :mod:`.damping` and :mod:`.central_difference`).
+"""Numba kernels of the damping products, the central-difference step's array work and the
+implicit dynamic residual's (private; wrappers in :mod:`.damping`, :mod:`.central_difference` and
+:mod:`.implicit`).
 
 They do the NumPy code's operations in its order, so the numbers are the same bits: the block
 product sums a row's entries in column order as SciPy's csr_matvec does, ``np.sum`` is NumPy's
@@ -12,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from .._sums import _np_sum
+from ._kernels import _project, _weighted_sq_norm
 
 
 @njit(cache=True)
@@ -125,3 +127,41 @@ def _step_sums(v, v_new, x, x_new, mass, Cv, fnc, pva, use_pva, va, buf):
             finite = False
             break
     return s_cur, s_prev, s_work, s_kin, finite
+
+
+@njit(cache=True)
+def _dynamic_residual(bptr, bcol, bval, has_k, alpha, beta, mass_c, mass, v1, a1, fe, fc, fnc, w1, w0, Cv0, f0,
+                      free_dofs, nodes_ptr, nodes, x, coms, weights, Ma, Cv, r, R, buf, out, sq):
+    """An implicit dynamic step's residual after its forces (implicit._DynamicStep.residual), in
+    the NumPy code's operations and order:
+
+        Cv = C v1 (_damping_force),  Ma = m a1,  r = Ma + w1 (Cv - ((fe + fc) + fnc))
+        [+ w0 (Cv0 - f0) when w0 != 0],  R = T^T r,
+        sq = the weighted squared norms |T^T z|_w^2 of z = Ma, Cv, fe, fc + fnc (the scale's terms).
+
+    Nodal arrays (n, 3) C-contiguous (Ma, Cv, r, buf written; buf scratch), R and out (n_gen,)
+    (out scratch), sq (4,); mass_c (n,) the damping's nodal masses, mass (n,) the model's [kg];
+    free_dofs, nodes_ptr, nodes, coms, weights as DofMap.project uses them.
+    """
+    n = mass.shape[0]
+    _damping_force(bptr, bcol, bval, has_k, alpha, beta, mass_c, v1.reshape(-1), Cv.reshape(-1))
+    for i in range(n):
+        m = mass[i]
+        for k in range(3):
+            a = m * a1[i, k]
+            Ma[i, k] = a
+            f = (fe[i, k] + fc[i, k]) + fnc[i, k]
+            rr = a + w1 * (Cv[i, k] - f)
+            if w0 != 0.0:
+                rr = rr + w0 * (Cv0[i, k] - f0[i, k])
+            r[i, k] = rr
+            buf[i, k] = fc[i, k] + fnc[i, k]
+    _project(Ma, free_dofs, nodes_ptr, nodes, x, coms, out)
+    sq[0] = _weighted_sq_norm(out, weights)
+    _project(Cv, free_dofs, nodes_ptr, nodes, x, coms, out)
+    sq[1] = _weighted_sq_norm(out, weights)
+    _project(fe, free_dofs, nodes_ptr, nodes, x, coms, out)
+    sq[2] = _weighted_sq_norm(out, weights)
+    _project(buf, free_dofs, nodes_ptr, nodes, x, coms, out)
+    sq[3] = _weighted_sq_norm(out, weights)
+    _project(r, free_dofs, nodes_ptr, nodes, x, coms, R)

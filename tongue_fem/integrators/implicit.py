@@ -46,9 +46,16 @@ import numpy as np
 
 from ..errors import SimulationError
 from ..run_memory import memory_of
+from . import _step_kernels as SK
 from . import newton
 from .implicit_base import ImplicitBase
 from .newton import Evaluation, Where
+from .rigid import norm_of_squares
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """a as a C-contiguous float64 array (itself when it is one)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class _DynamicStep:
@@ -60,6 +67,7 @@ class _DynamicStep:
         self.vg0, self.ag0, self.f0, self.Cv0, self.stats = vg0, ag0, f0, Cv0, stats
         self.dofs = integ.dofs
         self.w1, self.w0 = integ.force_weights()
+        self._mass = np.ascontiguousarray(model.mass, dtype=np.float64)
 
     def residual(self, s) -> Evaluation:
         integ, model, d = self.integ, self.model, self.dofs
@@ -69,14 +77,19 @@ class _DynamicStep:
         a1 = d.expand(ag, s)
         integ.prescribe(model, s, self.t1, v1, a1, self.s0.v, self.dt)
         F = integ.forces(model, s, self.control, self.stats)
-        f = F.total()
-        Ma = model.mass[:, None] * a1
-        Cv = integ.damping.force(v1)
-        r = Ma + self.w1 * (Cv - f)
-        if self.w0 != 0.0:
-            r += self.w0 * (self.Cv0 - self.f0)
-        scale = integ.scale(s, Ma, Cv, F.elastic, F.conservative + F.nonconservative)
-        return Evaluation(d.project(r, s), scale, r, (F, vg, ag, v1, a1, Cv))
+        # one kernel (the NumPy code's operations in its order, tests/test_speed_paths.py):
+        #   Cv = C v1, Ma = m a1, r = Ma + w1 (Cv - f) [+ w0 (Cv0 - f0)], R = T^T r and the squared
+        #   norms of the scale's terms T^T Ma, T^T Cv, T^T f_elastic, T^T (f_conservative + f_nc)
+        n = model.n_nodes
+        Ma, Cv, r, buf = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        R, out, sq = np.empty(d.n_gen), np.empty(d.n_gen), np.empty(4)
+        dm = integ.damping
+        w0 = self.w0 != 0.0
+        SK._dynamic_residual(*dm._csr, dm.alpha, dm.beta, dm.mass, self._mass, _c(v1), _c(a1), _c(F.elastic),
+                             _c(F.conservative), _c(F.nonconservative), float(self.w1), float(self.w0),
+                             _c(self.Cv0) if w0 else v1, _c(self.f0) if w0 else v1, d.free_dofs, d._nodes_ptr,
+                             d._nodes, s.x, d._coms(s), d.weights, Ma, Cv, r, R, buf, out, sq)
+        return Evaluation(R, norm_of_squares(sq), r, (F, vg, ag, v1, a1, Cv))
 
     def jacobian(self, s, nodal):
         return self.integ.jacobian(self.model, s, self.control, self.integ.coefficients(self.dt), nodal, self.stats)

@@ -80,6 +80,15 @@ def _rigid_mass(m: np.ndarray, B: np.ndarray) -> np.ndarray:
     return np.einsum("k,kia,kib->ab", m, B, B)
 
 
+def norm_of_squares(squares) -> float:
+    """sqrt(sum_z |z|^2) [N] from the terms' weighted squared norms (projected_norm's sum: each
+    term's norm squared again, as ``sqrt(sum(weighted_norm(z) ** 2))`` does)."""
+    total = 0
+    for q in squares:
+        total += float(np.sqrt(q)) ** 2
+    return float(np.sqrt(total))
+
+
 class DofMap:
     """The generalised coordinates of a model (module docstring) and the maps to and from nodes.
 
@@ -184,12 +193,12 @@ class DofMap:
         buffer made once for all the terms (a Newton residual's scale takes four)."""
         out = np.empty(self.n_gen)
         coms = self._coms(state)
-        total = 0
+        squares = []
         for z in terms:
             K._project(np.ascontiguousarray(z, dtype=np.float64).reshape(-1, 3), self.free_dofs, self._nodes_ptr,
                        self._nodes, state.x, coms, out)
-            total += float(np.sqrt(K._weighted_sq_norm(out, self.weights))) ** 2
-        return float(np.sqrt(total))
+            squares.append(K._weighted_sq_norm(out, self.weights))
+        return norm_of_squares(squares)
 
     def weighted_norm(self, q: np.ndarray) -> float:
         """|w q| of a generalised vector q (n_gen,) with the residual weights."""
