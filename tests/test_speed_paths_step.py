@@ -73,6 +73,20 @@ def test_pairwise_sum_kernel_is_numpy_sum():
         assert _sums._np_sum(a, n) == np.sum(a)
 
 
+def test_axis0_and_row_norm_kernels_have_numpys_bits():
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 100, 825, 3001):
+        w = rng.uniform(0.0, 1e-3, n)
+        x = rng.standard_normal((n, 3))
+        X = x + 1e-3 * rng.standard_normal((n, 3))
+        out = np.empty(3)
+        _sums._axis0_weighted_difference(w, x, X, out)
+        np.testing.assert_array_equal(out.view(np.int64), (w[:, None] * (x - X)).sum(0).view(np.int64))
+        assert _sums._max_distance(x, X) == float(np.linalg.norm(x - X, axis=1).max())
+    x[3, 1] = np.nan
+    assert np.isnan(_sums._max_distance(x, X))
+
+
 def _contact_case(mode, seed, n=120):
     rng = np.random.default_rng(seed)
     nodes = rng.permutation(400)[:n]

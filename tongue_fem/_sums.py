@@ -80,3 +80,28 @@ def _np_sum(a, n):
     return _pairwise(a, 0, n)
 
 
+
+
+@njit(cache=True)
+def _axis0_weighted_difference(w, x, X, out):
+    """out (3,) = (w[:, None] * (x - X)).sum(0) for x, X (n, 3), w (n,): NumPy's reduction over
+    the first axis of a C-contiguous array adds the rows in order (no pairwise split), so does this."""
+    out[0] = out[1] = out[2] = 0.0
+    for i in range(x.shape[0]):
+        for k in range(3):
+            out[k] += w[i] * (x[i, k] - X[i, k])
+
+
+@njit(cache=True)
+def _max_distance(x, X):
+    """max_i |x_i - X_i| for x, X (n, 3) (-inf for n = 0): ``np.linalg.norm(x - X, axis=1).max()``'s
+    numbers (the row's squares added in order, then the square root)."""
+    best = -np.inf
+    for i in range(x.shape[0]):
+        a, b, c = x[i, 0] - X[i, 0], x[i, 1] - X[i, 1], x[i, 2] - X[i, 2]
+        d = np.sqrt((a * a + b * b) + c * c)
+        if d > best or d != d:
+            best = d
+            if d != d:
+                return d
+    return best

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ._sums import _max_distance
 from .errors import SimulationError
 
 
@@ -237,7 +238,7 @@ class Simulation:
         last_prog = wall0
         controller = m.controller
         after = list(m.components)
-        X = m.X
+        X = np.ascontiguousarray(m.X, dtype=np.float64)
         try:
             while s0.t < t_end - eps:
                 if controller is not None:
@@ -261,7 +262,8 @@ class Simulation:
                 self.state = s0
                 recorded = s0.t >= self._next_frame - eps or s0.t >= t_end - eps
                 if recorded:
-                    self.max_displacement = max(self.max_displacement, float(np.linalg.norm(s0.x - X, axis=1).max()))
+                    far = float(_max_distance(np.ascontiguousarray(s0.x, dtype=np.float64), X))
+                    self.max_displacement = max(self.max_displacement, far)
                     self._record(s0, self.energies(), previous=s1)
                     while self._next_frame <= s0.t + eps:
                         self._next_frame += self.output_every

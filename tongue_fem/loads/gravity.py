@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._sums import _axis0_weighted_difference
 from ..protocols import Component
 
 _NAMED = {"upright": 0.0, "supine": 90.0, "prone": -90.0, "head_down": 180.0}
@@ -55,8 +56,13 @@ class Gravity(Component):
         f += mg
 
     def potential_energy(self, model, state) -> float:
-        # V = -sum m g . (x - X), zero in the reference configuration
-        return float(-(model.mass[:, None] * (state.x - model.X)).sum(0) @ self.g)
+        # V = -sum m g . (x - X), zero in the reference configuration; the sum over nodes by a
+        # kernel (NumPy's order for (m (x - X)).sum(0): the same bits, without its slow 3-wide reduction)
+        s = np.empty(3)
+        _axis0_weighted_difference(np.ascontiguousarray(model.mass, dtype=np.float64),
+                                   np.ascontiguousarray(state.x, dtype=np.float64),
+                                   np.ascontiguousarray(model.X, dtype=np.float64), s)
+        return float(-s @ self.g)
 
     def summary(self, memory=None) -> dict:
         return {"acceleration_m_s2": self.g.tolist()}
