@@ -250,3 +250,22 @@ def test_dynamic_residual_kernel_has_the_bits_of_the_numpy_residual(w0):
     for got, ref in ((Ma, Ma_ref), (Cv, Cv_ref), (r, r_ref), (R, R_ref)):
         np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
     assert norm_of_squares(sq) == scale_ref and scale_ref > 0
+
+
+def test_free_dof_increment_and_displacement_kernels_are_numpys_fancy_indexing():
+    from tongue_fem.integrators import _kernels as K
+
+    m = _model_with_rigid_end()
+    d = DofMap(m)
+    rng = np.random.default_rng(11)
+    x0 = m.X + 1e-3 * rng.standard_normal(m.X.shape)
+    x1 = x0 + 1e-4 * rng.standard_normal(m.X.shape)
+    dq = rng.standard_normal(d.n_gen)
+    ref = x1.copy()
+    ref.reshape(-1)[d.free_dofs] += dq[:d.n_free]
+    got = x1.copy()
+    K._add_free(got.reshape(-1), d.free_dofs, dq)
+    np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
+    u = np.empty(d.n_gen)
+    K._free_difference(x1.reshape(-1), x0.reshape(-1), d.free_dofs, u)
+    np.testing.assert_array_equal(u[:d.n_free], (x1 - x0).reshape(-1)[d.free_dofs])

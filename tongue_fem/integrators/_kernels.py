@@ -1,6 +1,6 @@
 """Numba kernels of the generalised-coordinate maps (private; wrappers in :mod:`.rigid`).
 
-Each has a plain-NumPy reference in tests/test_dof_kernels.py. Rigid node i of a region with
+Each has a plain-NumPy reference in tests/test_speed_paths.py. Rigid node i of a region with
 centre of mass c moves with v_i = V + omega x r_i, r_i = x_i - c; the projection of a nodal
 force is the force sum and the torque sum r_i x f_i (rigid.py's block B_i = [I | -[r_i]x]).
 """
@@ -109,3 +109,21 @@ def _rigid_normal_equations(nodes, mass, x, com, a, M, rhs):
     for p in range(6):
         for q in range(p):
             M[p, q] = M[q, p]
+
+
+@njit(cache=True)
+def _add_free(xf, free_dofs, dq):
+    """xf[free_dofs[i]] += dq[i] (xf (3n,) flat positions; free_dofs distinct): ``xf[free_dofs] +=
+    dq[:n_free]`` element by element."""
+    for i in range(free_dofs.shape[0]):
+        d = free_dofs[i]
+        xf[d] = xf[d] + dq[i]
+
+
+@njit(cache=True)
+def _free_difference(x1f, x0f, free_dofs, u):
+    """u[i] = x1f[free_dofs[i]] - x0f[free_dofs[i]]: ``(x1 - x0).reshape(-1)[free_dofs]`` without
+    the full difference (x1f, x0f (3n,) flat)."""
+    for i in range(free_dofs.shape[0]):
+        d = free_dofs[i]
+        u[i] = x1f[d] - x0f[d]

@@ -252,7 +252,11 @@ class DofMap:
     def displacement(self, s0, s1) -> np.ndarray:
         """Generalised displacement u (n_gen,) from s0 to s1 (rotation vectors log(R1 R0^T))."""
         u = np.empty(self.n_gen)
-        u[:self.n_free] = (s1.x - s0.x).reshape(-1)[self.free_dofs]
+        x1, x0 = s1.x, s0.x
+        if x1.flags.c_contiguous and x0.flags.c_contiguous and x1.dtype == x0.dtype == np.float64:
+            K._free_difference(x1.reshape(-1), x0.reshape(-1), self.free_dofs, u)  # the same numbers
+        else:
+            u[:self.n_free] = (x1 - x0).reshape(-1)[self.free_dofs]
         for b, (r0, r1) in enumerate(zip(s0.rigid, s1.rigid)):
             c0 = self.n_free + 6 * b
             u[c0:c0 + 3] = r1.com - r0.com
@@ -274,7 +278,10 @@ class DofMap:
 
     def increment(self, s, dq: np.ndarray) -> None:
         """Apply a Newton increment dq (n_gen,) to the iterate s in place (rigid: exponential map)."""
-        s.x.reshape(-1)[self.free_dofs] += dq[:self.n_free]
+        if s.x.flags.c_contiguous and s.x.dtype == np.float64 and dq.dtype == np.float64:
+            K._add_free(s.x.reshape(-1), self.free_dofs, dq)  # the numbers of the line below
+        else:
+            s.x.reshape(-1)[self.free_dofs] += dq[:self.n_free]
         for b, (rb, rs) in enumerate(zip(self.rigid_bodies, s.rigid)):
             c0 = self.n_free + 6 * b
             rs.com = rs.com + dq[c0:c0 + 3]
