@@ -83,8 +83,10 @@ class Analysis:
 
 def pattern_key(A) -> bytes:
     """A digest of the CSC pattern of A (shape, indptr, indices): equal patterns with equal index
-    dtypes, equal keys (an int32 and an int64 copy of one pattern are two keys of one analysis)."""
-    h = hashlib.blake2b(digest_size=20)
+    dtypes, equal keys (an int32 and an int64 copy of one pattern are two keys of one analysis).
+    SHA-256 (OpenSSL's, with the processors' SHA instructions: ~1.5 GB/s here against BLAKE2b's
+    ~0.55 GB/s; a new pattern's two digests took ~4 ms)."""
+    h = hashlib.sha256()
     h.update(np.asarray(A.shape, np.int64).tobytes())
     for a in (A.indptr, A.indices):  # hashed as stored (no int64 copy), their dtype with them
         a = np.ascontiguousarray(a)
@@ -125,7 +127,7 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
             raise ValueError(f"groups: expected ({n},), got {groups.shape}")
     digest = _last_digest(A, groups)
     if digest is None:
-        h = hashlib.blake2b(pattern_key(A), digest_size=20)
+        h = hashlib.sha256(pattern_key(A))
         if groups is not None:
             h.update(groups.tobytes())
         digest = h.digest()
@@ -139,7 +141,7 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
             _, g = np.unique(groups, return_inverse=True)
             g, ng = g.astype(np.int64), int(g.max()) + 1 if n else 0
         Pp, Pi, runs = K._symmetric_runs(n, Ap, Ai, g, ng, groups is not None)
-        hp = hashlib.blake2b(digest_size=20)
+        hp = hashlib.sha256()
         hp.update(memoryview(Pp).cast("B"))
         hp.update(memoryview(Pi).cast("B"))
         first_map = []  # the assembly map comes with the analysis of the pattern's first matrix
