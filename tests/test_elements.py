@@ -479,3 +479,21 @@ def test_energy_conserved_in_free_vibration(ct, fm):
         v = v_half_new
     energies = np.array(energies)
     assert np.abs(energies - E0).max() <= 1.5e-2 * E0  # O((omega dt)^2 / 8) ~ 0.5 %
+
+
+@pytest.mark.parametrize("fm", ["fbar", "full", "reduced"])
+def test_min_jacobians_in_lanes_have_the_bits_of_the_point_by_point_kernel(fm):
+    from tongue_fem.elements import _kernels as K
+
+    mesh = box_mesh((0.02, 0.01, 0.015), (4, 3, 3), "hex8", distortion=0.3, seed=2)
+    blk = ElementBlock(mesh.nodes, mesh.cells["hex8"], "hex8", fm, MAT, 1000.0)
+    rng = np.random.default_rng(4)
+    x = mesh.nodes + 2e-4 * rng.standard_normal(mesh.nodes.shape)
+    ref = np.empty(blk.n_elements)
+    K._min_jacobians(x, blk.conn, blk.dN, ref)
+    got = blk.jacobians(x)
+    np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
+    x[mesh.cells["hex8"][3, 0]] += 0.05  # an inverted element is found the same way
+    K._min_jacobians(x, blk.conn, blk.dN, ref)
+    np.testing.assert_array_equal(blk.jacobians(x), ref)
+    assert ref.min() < 0

@@ -114,6 +114,27 @@ def _hex8_F_lanes(x, conn, e, dNt, nq, S, X):
         S[O_F + 64 + q] = f22
 
 
+@njit(cache=True, error_model="numpy")
+def _min_jacobians_hex8(x, conn, dNt, out):
+    """out[e] = min_q det F_q (ne,) of hex8 elements: :func:`_min_jacobians` (the same F sums and
+    determinant, the same bits) with F of the eight points in lanes (:func:`_hex8_F_lanes`)."""
+    S = np.empty(N_SCR)
+    X = np.empty(24)
+    nq = dNt.shape[3]
+    for e in range(conn.shape[0]):
+        _hex8_F_lanes(x, conn, e, dNt, nq, S, X)
+        m = np.inf
+        for q in range(nq):
+            f00, f01, f02 = S[O_F + q], S[O_F + 8 + q], S[O_F + 16 + q]
+            f10, f11, f12 = S[O_F + 24 + q], S[O_F + 32 + q], S[O_F + 40 + q]
+            f20, f21, f22 = S[O_F + 48 + q], S[O_F + 56 + q], S[O_F + 64 + q]
+            J = (f00 * (f11 * f22 - f12 * f21) + f01 * (f12 * f20 - f10 * f22)
+                 + f02 * (f10 * f21 - f11 * f20))
+            if J < m:
+                m = J
+        out[e] = m
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _hex8_terms(e, dNw, nq, k, S, with_G):
     """S[O_TF + NL i + a] = sum_q (P_q dNw_qa)_i, and (with_G) S[O_TG + NL i + a] = sum_q (cof(F_q) dNw_qa)_i,

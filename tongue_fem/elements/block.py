@@ -220,7 +220,11 @@ class ElementBlock:
         formulation, reduced included; tet4: its single value)."""
         x, _ = self._check(x, None)
         out = np.empty(self.n_elements)
-        K._min_jacobians(x, self.conn, self.dN, out)
+        dNt = getattr(self, "_dNt", None)
+        if dNt is not None and self.conn.shape[1] == 8 and dNt.shape[1:] == (8, 3, 8):
+            K._min_jacobians_hex8(x, self.conn, dNt, out)  # the same numbers, F in lanes
+        else:
+            K._min_jacobians(x, self.conn, self.dN, out)
         return out
 
     # ------------------------------------------------------------------ forces
