@@ -269,3 +269,4 @@ def test_free_dof_increment_and_displacement_kernels_are_numpys_fancy_indexing()
     u = np.empty(d.n_gen)
     K._free_difference(x1.reshape(-1), x0.reshape(-1), d.free_dofs, u)
     np.testing.assert_array_equal(u[:d.n_free], (x1 - x0).reshape(-1)[d.free_dofs])
+

@@ -236,6 +236,9 @@ class Model:
     def element_tangent(self, x: np.ndarray, control: Control) -> sp.csr_matrix:
         """The element blocks' stiffness d^2W/dx^2 (3n, 3n) [N/m] at positions x (n, 3), node-major dofs."""
         n3 = 3 * self.n_nodes
+        if len(self.blocks) == 1:  # (the sum with an empty matrix below gives its entries unchanged)
+            b = self.blocks[0]
+            return b.tangent(x, control.element_scale[b.offset:b.offset + b.n_elements])
         K = sp.csr_matrix((n3, n3))
         for b in self.blocks:
             K = K + b.tangent(x, control.element_scale[b.offset:b.offset + b.n_elements])
