@@ -319,7 +319,8 @@ def test_symmetric_runs_kernel_is_the_pattern_of_a_plus_a_transpose_closed_under
     A.sort_indices()
     n = A.shape[0]
     g = np.arange(n) // 3
-    Pp, Pi, runs = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), g, n // 3, close)
+    Pp, Pi, runs, Qp, Qi = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64), g, n // 3,
+                                             close)
     S = (abs(A) + abs(A).T) != 0
     if close:  # dense reference: block (a, b) full where any of its entries is
         B = S.toarray().reshape(n // 3, 3, n // 3, 3).any(axis=(1, 3))
@@ -342,8 +343,8 @@ def test_the_ordering_is_superlus_mmd_of_the_full_factorisation(make):
 
     A = make()
     n = A.shape[0]
-    Pp, Pi, runs = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64),
-                                     np.zeros(n, np.int64), 1, False)
+    Pp, Pi, runs, Qp, Qi = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                                             np.zeros(n, np.int64), 1, False)
     ng = int(runs[-1]) + 1
     P = sp.csc_matrix((np.ones(len(Pi)), Pi, Pp), shape=(n, n))
     G = sp.csc_matrix((np.ones(n), runs, np.arange(n + 1)), shape=(ng, n))
@@ -354,3 +355,8 @@ def test_the_ordering_is_superlus_mmd_of_the_full_factorisation(make):
     rank = np.empty(ng, np.int64)
     rank[np.argsort(np.asarray(lu.perm_c, np.int64))] = np.arange(ng)
     np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs), np.argsort(rank[runs], kind="stable"))
+    # the quotient graph from the analysis kernel is SciPy's G P G^T, values and all
+    Qk = symbolic.quotient_matrix(n, Pp, Pi, runs, (Qp, Qi))
+    for a, b in ((Qk.indptr, Q.indptr), (Qk.indices, Q.indices), (Qk.data, Q.data)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs, (Qp, Qi)), symbolic._ordering(n, Pp, Pi, runs))

@@ -309,7 +309,8 @@ def _assembly_map(n, Cp, Ci, iperm, first, snode, rp, ri, px):
 def _symmetric_runs(n, Ap, Ai, g, ng, close):
     """The symmetric pattern the analysis reads, and its column runs: the pattern of A + A^T (Ap,
     Ai: CSC, sorted), closed under node blocks when ``close`` (g (n,) the group of each row/column
-    in [0, ng): :func:`_block_closure`), with :func:`_column_runs` of it. Returns (Pp, Pi, runs);
+    in [0, ng): :func:`_block_closure`), with :func:`_column_runs` of it and the runs' quotient
+    graph (:func:`_quotient`, the graph the ordering reads). Returns (Pp, Pi, runs, Qp, Qi);
     one compiled entry for the steps before the ordering (each entry costs a cache load at a
     process's first factorisation)."""
     tp, ti = _transpose(n, Ap, Ai)
@@ -338,7 +339,35 @@ def _symmetric_runs(n, Ap, Ai, g, ng, close):
         Si[Sp[j]:Sp[j + 1]] = buf[Ap[j] + tp[j]:Ap[j] + tp[j] + cnt[j + 1]]
     if close:
         Sp, Si = _block_closure(n, Sp, Si, g, ng)
-    return Sp, Si, _column_runs(n, Sp, Si)
+    runs = _column_runs(n, Sp, Si)
+    Qp, Qi = _quotient(n, Sp, Si, runs)
+    return Sp, Si, runs, Qp, Qi
+
+
+@njit(cache=True, inline="always")
+def _quotient(n, Sp, Si, runs):
+    """The pattern of the quotient graph of the runs (CSC, sorted): group h's column lists the
+    groups of the rows of its first column (every column of a run has that pattern; runs are
+    consecutive, so the groups of a sorted column come sorted). The pattern of SciPy's
+    G S G^T with G the (groups x columns) incidence matrix of ``runs``."""
+    ng = runs[n - 1] + 1 if n else 0
+    Qp = np.zeros(ng + 1, np.int64)
+    Qi = np.empty(Sp[n], np.int64)
+    nq = 0
+    h = -1
+    for j in range(n):
+        if runs[j] == h:
+            continue
+        h = runs[j]
+        last = -1
+        for p in range(Sp[j], Sp[j + 1]):
+            r = runs[Si[p]]
+            if r != last:
+                Qi[nq] = r
+                nq += 1
+                last = r
+        Qp[h + 1] = nq
+    return Qp, Qi[:nq].copy()
 
 
 @njit(cache=True)

@@ -28,7 +28,7 @@ depends on its node-block pattern alone (not on which pattern a run met first). 
 step 4 is made per stored pattern.
 
 Compiled entries: the kernels run as two of them, :func:`~tongue_fem.cholesky._kernels._symmetric_runs`
-(the pattern of A + A^T, closed, and its column runs) before the ordering and
+(the pattern of A + A^T, closed, its column runs and their quotient graph) before the ordering and
 :func:`~tongue_fem.cholesky._kernels._symbolic` (steps 2-4) after it: each compiled entry costs a
 numba cache load at a process's first factorisation (3-17 ms each here; ten entries made the first
 analysis ~90 ms slower than the next).
@@ -140,14 +140,14 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
         else:
             _, g = np.unique(groups, return_inverse=True)
             g, ng = g.astype(np.int64), int(g.max()) + 1 if n else 0
-        Pp, Pi, runs = K._symmetric_runs(n, Ap, Ai, g, ng, groups is not None)
+        Pp, Pi, runs, Qp, Qi = K._symmetric_runs(n, Ap, Ai, g, ng, groups is not None)
         hp = hashlib.sha256()
         hp.update(memoryview(Pp).cast("B"))
         hp.update(memoryview(Pi).cast("B"))
         first_map = []  # the assembly map comes with the analysis of the pattern's first matrix
 
         def base() -> Analysis:
-            an = _analyse(n, Pp, Pi, runs, Ap, Ai)
+            an = _analyse(n, Pp, Pi, runs, Ap, Ai, (Qp, Qi))
             first_map.append(True)
             return an
 
@@ -183,19 +183,40 @@ def _remember(A, groups, digest: bytes) -> None:
         _LAST[:] = [(A.indptr.copy(), A.indices.copy(), None if groups is None else groups.copy(), digest)]
 
 
-def _ordering(n, Pp, Pi, group) -> np.ndarray:
+def quotient_matrix(n, Pp, Pi, group, quotient=None) -> sp.csc_matrix:
+    """The matrix SuperLU orders: the quotient graph of the runs ``group`` of the pattern (Pp, Pi),
+    -1 off the diagonal and (its largest column count + 1) on it (diagonally dominant: no pivoting),
+    CSC with sorted indices. ``quotient`` (Qp, Qi): its pattern from the analysis kernel
+    (:func:`~tongue_fem.cholesky._kernels._quotient`); None: SciPy's G P G^T (the reference)."""
+    ng = int(group[-1]) + 1 if n else 0
+    if quotient is None:
+        P = sp.csc_matrix((np.ones(len(Pi)), Pi, Pp), shape=(n, n))
+        G = sp.csc_matrix((np.ones(n), group, np.arange(n + 1)), shape=(ng, n))  # group x column
+        Q = (G @ P @ G.T).tocsc()
+        Q.data[:] = -1.0
+        Q = (Q + sp.diags(np.full(ng, float(Q.getnnz(axis=0).max() + 2)))).tocsc()
+        Q.sort_indices()
+        return Q
+    Qp, Qi = quotient
+    data = np.full(len(Qi), -1.0)
+    col = np.repeat(np.arange(ng), np.diff(Qp))
+    data[Qi == col] += float(np.diff(Qp).max() + 2)  # -1 + (count + 2): the sum SciPy's makes
+    idx = np.int32 if len(Qi) < 2 ** 31 - 1 else np.int64
+    Q = sp.csc_matrix((data, Qi.astype(idx), Qp.astype(idx)), shape=(ng, ng))
+    Q.has_sorted_indices = True
+    return Q
+
+
+def _ordering(n, Pp, Pi, group, quotient=None) -> np.ndarray:
     """SuperLU's MMD ordering on A^T + A (step 1; Pp, Pi its pattern) as perm (new -> old),
     computed on the quotient graph of the column runs with identical patterns (``group``: a
-    node's degrees of freedom, about ten times fewer entries) and expanded run by run. SuperLU's
-    perm_c gives the new position of each column, so the group order is its inverse."""
+    node's degrees of freedom, about ten times fewer entries; :func:`quotient_matrix`) and
+    expanded run by run. SuperLU's perm_c gives the new position of each column, so the group
+    order is its inverse."""
     import scipy.sparse.linalg as spla
 
     ng = int(group[-1]) + 1 if n else 0
-    P = sp.csc_matrix((np.ones(len(Pi)), Pi, Pp), shape=(n, n))
-    G = sp.csc_matrix((np.ones(n), group, np.arange(n + 1)), shape=(ng, n))  # group x column
-    Q = (G @ P @ G.T).tocsc()
-    Q.data[:] = -1.0
-    Q = (Q + sp.diags(np.full(ng, float(Q.getnnz(axis=0).max() + 2)))).tocsc()
+    Q = quotient_matrix(n, Pp, Pi, group, quotient)
     opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     try:  # the ordering without the full factorisation: an incomplete one that drops every entry
         # (SuperLU orders the columns before either; ICP tongue: 2.1 against 5.4 ms)
@@ -208,11 +229,12 @@ def _ordering(n, Pp, Pi, group) -> np.ndarray:
     return np.argsort(rank[group], kind="stable").astype(np.int64)
 
 
-def _analyse(n, Pp, Pi, runs, Ap, Ai) -> Analysis:
-    """Steps 1-4 on the symmetric pattern (Pp, Pi) with its column runs: the ordering (SciPy),
-    then one compiled kernel (:func:`~tongue_fem.cholesky._kernels._symbolic`), the assembly map
-    being that of the CSC pattern (Ap, Ai)."""
-    perm0 = _ordering(n, Pp, Pi, runs)
+def _analyse(n, Pp, Pi, runs, Ap, Ai, quotient=None) -> Analysis:
+    """Steps 1-4 on the symmetric pattern (Pp, Pi) with its column runs (and their quotient
+    graph's pattern, when known): the ordering (SciPy), then one compiled kernel
+    (:func:`~tongue_fem.cholesky._kernels._symbolic`), the assembly map being that of the CSC
+    pattern (Ap, Ai)."""
+    perm0 = _ordering(n, Pp, Pi, runs, quotient)
     rc = np.array([c for c, _ in RELAX], np.int64)
     rz = np.array([z for _, z in RELAX], np.float64)
     perm, iperm, first, snode, rp, ri, px, amap = K._symbolic(n, Pp, Pi, perm0, Ap, Ai, rc, rz)
