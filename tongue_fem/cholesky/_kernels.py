@@ -497,7 +497,11 @@ def _panel(Lx, base, m, k):
                     cjj[i] -= cj[i] * w
         if nb < 4:  # the last block: nothing after it
             continue
-        for jj in range(j0 + 4, k):
+        jj = j0 + 4
+        while jj + 4 <= k:  # four later columns at a time, sharing the block's loads
+            _panel_tile(Lx, base, m, j0, jj)
+            jj += 4
+        while jj < k:
             c0 = Lx[base + j0 * m + jj:base + (j0 + 1) * m]
             c1 = Lx[base + (j0 + 1) * m + jj:base + (j0 + 2) * m]
             c2 = Lx[base + (j0 + 2) * m + jj:base + (j0 + 3) * m]
@@ -506,7 +510,42 @@ def _panel(Lx, base, m, k):
             cjj = Lx[base + jj * m + jj:base + (jj + 1) * m]
             for i in range(m - jj):
                 cjj[i] = (((cjj[i] - c0[i] * w0) - c1[i] * w1) - c2[i] * w2) - c3[i] * w3
+            jj += 1
     return -1
+
+
+@njit(cache=True, inline="always")
+def _panel_tile(Lx, base, m, j0, jj):
+    """Columns jj..jj + 3 of a panel updated by its block j0..j0 + 3 (:func:`_panel`): each entry
+    the expression of the column-at-a-time loop, cjj[i] = (((cjj[i] - c0 w0) - c1 w1) - c2 w2) - c3 w3
+    (the same bits); the three top rows where the four columns' triangles differ first, then the
+    rows below jj + 3 of all four in one pass over the block's columns."""
+    o0, o1, o2, o3 = base + j0 * m, base + (j0 + 1) * m, base + (j0 + 2) * m, base + (j0 + 3) * m
+    for t in range(3):  # column jj + t, rows jj + t .. jj + 2
+        c = jj + t
+        w0, w1, w2, w3 = Lx[o0 + c], Lx[o1 + c], Lx[o2 + c], Lx[o3 + c]
+        oc = base + c * m
+        for i in range(c, jj + 3):
+            Lx[oc + i] = (((Lx[oc + i] - Lx[o0 + i] * w0) - Lx[o1 + i] * w1) - Lx[o2 + i] * w2) - Lx[o3 + i] * w3
+    r = jj + 3
+    c0 = Lx[o0 + r:o0 + m]
+    c1 = Lx[o1 + r:o1 + m]
+    c2 = Lx[o2 + r:o2 + m]
+    c3 = Lx[o3 + r:o3 + m]
+    d0 = Lx[base + jj * m + r:base + (jj + 1) * m]
+    d1 = Lx[base + (jj + 1) * m + r:base + (jj + 2) * m]
+    d2 = Lx[base + (jj + 2) * m + r:base + (jj + 3) * m]
+    d3 = Lx[base + (jj + 3) * m + r:base + (jj + 4) * m]
+    a0, a1, a2, a3 = Lx[o0 + jj], Lx[o1 + jj], Lx[o2 + jj], Lx[o3 + jj]
+    b0, b1, b2, b3 = Lx[o0 + jj + 1], Lx[o1 + jj + 1], Lx[o2 + jj + 1], Lx[o3 + jj + 1]
+    e0, e1, e2, e3 = Lx[o0 + jj + 2], Lx[o1 + jj + 2], Lx[o2 + jj + 2], Lx[o3 + jj + 2]
+    g0, g1, g2, g3 = Lx[o0 + jj + 3], Lx[o1 + jj + 3], Lx[o2 + jj + 3], Lx[o3 + jj + 3]
+    for i in range(m - r):
+        y0, y1, y2, y3 = c0[i], c1[i], c2[i], c3[i]
+        d0[i] = (((d0[i] - y0 * a0) - y1 * a1) - y2 * a2) - y3 * a3
+        d1[i] = (((d1[i] - y0 * b0) - y1 * b1) - y2 * b2) - y3 * b3
+        d2[i] = (((d2[i] - y0 * e0) - y1 * e1) - y2 * e2) - y3 * e3
+        d3[i] = (((d3[i] - y0 * g0) - y1 * g1) - y2 * g2) - y3 * g3
 
 
 @njit(cache=True, inline="always")
