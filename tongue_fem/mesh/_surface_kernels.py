@@ -114,8 +114,9 @@ def _closest_brute(px, py, pz, verts, tris, q, best_q):
 
 @njit(cache=True)
 def _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
-            radius, max_depth, gap, normal, closest, tri_out, status):
-    """Signed gap, normal and status of point i from its closest triangle/feature."""
+            radius, max_depth, cutoff, gap, normal, closest, tri_out, status):
+    """Signed gap, normal and status of point i from its closest triangle/feature; an active point
+    farther than ``cutoff`` on the allowed side is FAR (gap inf, normal 0, triangle -1; closest kept)."""
     closest[i, 0], closest[i, 1], closest[i, 2] = best_q[0], best_q[1], best_q[2]
     tri_out[i] = best_t
     if best_t < 0:
@@ -141,6 +142,12 @@ def _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bn
         normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
         status[i] = 3
         return
+    if g > cutoff:
+        gap[i] = np.inf
+        normal[i, 0], normal[i, 1], normal[i, 2] = 0.0, 0.0, 0.0
+        status[i] = FAR
+        tri_out[i] = -1
+        return
     gap[i] = g
     status[i] = 1
     # direction of steepest increase of the signed distance; the pseudo-normal on the surface
@@ -151,7 +158,7 @@ def _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bn
 
 
 @njit(cache=True)
-def _query_brute(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth,
+def _query_brute(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth, cutoff,
                  gap, normal, closest, tri_out, status):
     """Closest triangle by examining every triangle: O(n_tri) per point (reference/benchmark)."""
     q = np.empty(3)
@@ -161,7 +168,7 @@ def _query_brute(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd
         p[0], p[1], p[2] = points[i, 0], points[i, 1], points[i, 2]
         best_d2, best_t, best_f = _closest_brute(p[0], p[1], p[2], verts, tris, q, best_q)
         _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
-                radius, max_depth, gap, normal, closest, tri_out, status)
+                radius, max_depth, cutoff, gap, normal, closest, tri_out, status)
 
 
 @njit(cache=True)
@@ -202,7 +209,7 @@ def _grid_fill(verts, tris, origin, h, dims, radius, start, items):
 
 
 @njit(cache=True)
-def _query_grid(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth,
+def _query_grid(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth, cutoff,
                 origin, h, dims, start, items, gap, normal, closest, tri_out, status):
     """Closest triangle within ``radius`` using the uniform grid.
 
@@ -238,7 +245,7 @@ def _query_grid(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
                     best_d2, best_t, best_f = d2, t, f
                     best_q[0], best_q[1], best_q[2] = q[0], q[1], q[2]
         _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
-                radius, max_depth, gap, normal, closest, tri_out, status)
+                radius, max_depth, cutoff, gap, normal, closest, tri_out, status)
 
 
 @njit(cache=True)
@@ -259,7 +266,7 @@ def _signed_distance(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert
 
 @njit(cache=True)
 def _query_grid_cached(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd, radius, max_depth,
-                       origin, h, dims, start, items, c_p0, c_cell, c_tri, c_dist, c_next, c_stats,
+                       cutoff, origin, h, dims, start, items, c_p0, c_cell, c_tri, c_dist, c_next, c_stats,
                        gap, normal, closest, tri_out, status):
     """:func:`_query_grid` with a per-point cache of the last full search: the same results, bit for bit.
 
@@ -359,4 +366,4 @@ def _query_grid_cached(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, ve
                 c_next[i] = np.sqrt(kd[K]) if n_kept == K + 1 else np.inf
                 c_p0[i, 0], c_p0[i, 1], c_p0[i, 2] = p[0], p[1], p[2]
         _finish(i, p, best_t, best_f, best_q, best_d2, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
-                radius, max_depth, gap, normal, closest, tri_out, status)
+                radius, max_depth, cutoff, gap, normal, closest, tri_out, status)

@@ -349,30 +349,25 @@ class TriangleSurface:
                 if len(cache) != k:
                     raise ValueError(f"query cache holds {len(cache)} points, got {k}")
                 K._query_grid_cached(p, self.vertices, self.triangles, self.face_normals, self.edge_normals,
-                                     self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md,
+                                     self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md, rc,
                                      self.grid_origin, self.cell_size, self.grid_dims, self._start, self._items,
                                      cache.p0, cache.cell, cache.triangle, cache.distance, cache.next, cache.stats,
                                      gap, normal, closest, tri, status)
             else:
                 K._query_grid(p, self.vertices, self.triangles, self.face_normals, self.edge_normals,
-                              self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md,
+                              self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md, rc,
                               self.grid_origin, self.cell_size, self.grid_dims, self._start, self._items,
                               gap, normal, closest, tri, status)
         elif method == "brute":
             rc = self.cutoff if radius is None else float(radius)
             r = max(rc, md)
             K._query_brute(p, self.vertices, self.triangles, self.face_normals, self.edge_normals,
-                           self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md,
+                           self.edge_boundary, self.vertex_normals, self.vertex_boundary, r, md, rc,
                            gap, normal, closest, tri, status)
         else:
             raise ValueError(f"method must be 'grid' or 'brute', got {method!r}")
-        # the search radius covers max_depth behind the surface; on the allowed side only cutoff
-        far = (status == K.ACTIVE) & (gap > rc)
-        if far.any():
-            gap[far] = np.inf
-            normal[far] = 0.0
-            status[far] = K.FAR
-            tri[far] = -1
+        # the search radius covers max_depth behind the surface; on the allowed side only cutoff:
+        # the kernels mark an active point with gap > rc FAR (gap inf, normal 0, triangle -1)
         return Query(gap, normal, closest, status, tri)
 
     def gap(self, points):
