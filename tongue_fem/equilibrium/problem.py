@@ -217,8 +217,9 @@ class EquilibriumProblem:
         grads = self.fibers.muscle_gradients(ev.fibers, muscles, n)
         U = np.empty((d.n_gen, len(muscles)))
         Wm = np.empty((d.n_gen, len(muscles)))
+        pressing = self.stiffening.pressing(state, ev.control)
         for j, m in enumerate(muscles):
-            u = self.stiffening.force_derivative(state, ev.control, ev.owner, m)
+            u = self.stiffening.force_derivative(state, ev.control, ev.owner, m, pressing)
             U[:, j] = -d.project(u, state)
             Wm[:, j] = slope[m] * d.project(grads[j], state)
         return U, Wm
@@ -251,6 +252,7 @@ class EquilibriumProblem:
         fs = ev.fibers
         dT = self.fibers.tension_command_derivative(fs)
         slope = self.stiffening.activation_slope(ev.forces) if self.coupled else np.zeros(self.n_muscles)
+        pressing = None
         for j, m in enumerate(muscles):
             sel = self.fibers.fiber_muscle == m
             wts = np.where(sel, dT, 0.0)
@@ -261,7 +263,9 @@ class EquilibriumProblem:
                 e = float(np.asarray(ev.activation)[m])
                 dadp = 1.0 if 0.0 < e < 1.0 else 0.0
             if dadp != 0.0 and self.stiffening.enabled:
-                df = df + dadp * self.stiffening.force_derivative(state, ev.control, ev.owner, m)
+                if pressing is None:
+                    pressing = self.stiffening.pressing(state, ev.control)
+                df = df + dadp * self.stiffening.force_derivative(state, ev.control, ev.owner, m, pressing)
             out[:, j] = -d.project(df, state)
         return out
 

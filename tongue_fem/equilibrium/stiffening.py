@@ -106,9 +106,35 @@ class Stiffening:
         return Control(s, np.asarray(T, float).copy(), np.asarray(A, float).copy(), np.asarray(a, float).copy())
 
     # ------------------------------------------------------------ coupling vectors
-    def force_derivative(self, state, control: Control, owner: np.ndarray, m: int) -> np.ndarray:
+    def pressing(self, state, control: Control) -> list:
+        """Per contact pair, what :meth:`force_derivative` needs of it at ``state`` whatever the
+        muscle: None for a pair whose penalty does not follow the activation, else (pressing mask
+        (k,), their nodes, gaps [m] and normals (., 3)): nodes active with p = lambda - k g > 0 for
+        the control's stiffness k (a muscle's solve computes it once instead of once per muscle)."""
+        ct = self.contact
+        out = []
+        if ct is None or not ct.follow_activation:
+            return out
+        model = self.model
+        mem = ct.entry(state)
+        for i, pair in enumerate(ct.pairs):
+            if pair.stiffness is not None or pair.friction > 0:
+                out.append(None)
+                continue
+            k = ct.penalty.stiffness(model, control, i)
+            q = pair.target.query(state.x[pair.nodes])
+            act = q.status == 1
+            lam = mem.pairs[i].lam
+            p = np.where(act, lam - k * np.where(act, q.gap, 0.0), 0.0)
+            on = act & (p > 0)
+            out.append((on, pair.nodes[on], q.gap[on], q.normal[on]))
+        return out
+
+    def force_derivative(self, state, control: Control, owner: np.ndarray, m: int,
+                         pressing: list | None = None) -> np.ndarray:
         """u_m = df/da_m (n_nodes, 3) [N] at ``state`` (module docstring): the elastic part and the
-        contact penalty's (nodes in contact, fixed multipliers)."""
+        contact penalty's (nodes in contact, fixed multipliers; ``pressing``: :meth:`pressing` at
+        this state and control, made here when None)."""
         model = self.model
         ind = np.where(owner == m, self.s_max - 1.0, 0.0)
         u = np.zeros((model.n_nodes, 3))
@@ -122,21 +148,17 @@ class Stiffening:
                 sub.add_internal_forces(state.x, ind[cells], u)
         ct = self.contact
         if ct is not None and ct.follow_activation:
-            mem = ct.entry(state)
             dctrl = Control(ind)
-            for i, pair in enumerate(ct.pairs):
-                if pair.stiffness is not None or pair.friction > 0:
+            terms = self.pressing(state, control) if pressing is None else pressing
+            for i, term in enumerate(terms):
+                if term is None:
+                    continue
+                on, nodes, gap, normal = term
+                if not on.any():
                     continue
                 dk = ct.penalty.stiffness(model, dctrl, i)
                 if not np.any(dk):
                     continue
-                k = ct.penalty.stiffness(model, control, i)
-                q = pair.target.query(state.x[pair.nodes])
-                act = q.status == 1
-                lam = mem.pairs[i].lam
-                p = np.where(act, lam - k * np.where(act, q.gap, 0.0), 0.0)
-                on = act & (p > 0)
-                if on.any():
-                    # p = lambda - k g: dp/dk = -g on pressing nodes
-                    u[pair.nodes[on]] += (-q.gap[on] * dk[on])[:, None] * q.normal[on]
+                # p = lambda - k g: dp/dk = -g on pressing nodes
+                u[nodes] += (-gap * dk[on])[:, None] * normal
         return u

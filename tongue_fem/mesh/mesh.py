@@ -108,7 +108,7 @@ class Mesh:
         so that the right-hand normal points out of the cells. A degenerate hex face whose nodes
         repeat is reported as a triangle.
         """
-        faces = []  # (sorted key, oriented face)
+        blocks = []  # every cell face in order (cell type, local face, cell), 4 columns (-1: none)
         for ctype, conn in self.cells.items():
             sel = conn
             if cell_set is not None:
@@ -116,27 +116,44 @@ class Mesh:
                 if idx is None:
                     continue
                 sel = conn[idx]
+            sel = np.asarray(sel, dtype=np.int64)
             local = HEX8_FACES if ctype == "hex8" else TET4_FACES
             for f in local:
                 fa = sel[:, f]
-                faces.extend(map(tuple, fa))
-        counts: dict = {}
-        for face in faces:
-            key = tuple(sorted(set(face)))
-            counts.setdefault(key, []).append(face)
-        quads, tris = [], []
-        for key, lst in counts.items():
-            if len(lst) != 1 or len(key) < 3:
-                continue
-            face = lst[0]
-            uniq = []
-            for n in face:
-                if n not in uniq:
-                    uniq.append(n)
-            (quads if len(uniq) == 4 else tris).append(uniq[:4] if len(uniq) == 4 else uniq[:3])
+                if fa.shape[1] < 4:
+                    fa = np.concatenate([fa, np.full((len(fa), 4 - fa.shape[1]), -1, np.int64)], axis=1)
+                blocks.append(fa)
+        faces = np.concatenate(blocks) if blocks else np.zeros((0, 4), np.int64)
+        # a face's key: its distinct nodes sorted (-1 padded); a boundary face's key occurs once
+        key = np.sort(faces, axis=1)
+        key[:, 1:][key[:, 1:] == key[:, :-1]] = -1
+        key = np.sort(key, axis=1)
+        n_distinct = (key >= 0).sum(axis=1)
+        if len(key):
+            base = int(key.max()) + 2
+            if base ** 4 < 2 ** 62:  # one integer per key (a sort of integers, ~10x faster than of rows)
+                k1 = key + 1
+                flat = ((k1[:, 0] * base + k1[:, 1]) * base + k1[:, 2]) * base + k1[:, 3]
+                _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+            else:
+                _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+            once = counts[inverse.reshape(-1)] == 1
+        else:
+            once = np.zeros(0, bool)
+        keep = once & (n_distinct >= 3)
+        # each kept face's nodes in its own order, a repeated node kept at its first place
+        later = np.zeros(faces.shape, bool)
+        for j in range(1, 4):
+            later[:, j] = np.any(faces[:, j:j + 1] == faces[:, :j], axis=1)
+        later |= faces < 0
+        quads = faces[keep & (n_distinct == 4)]
+        tri_rows = faces[keep & (n_distinct == 3)]
+        tri_later = later[keep & (n_distinct == 3)]
+        order = np.argsort(tri_later, axis=1, kind="stable")[:, :3]  # the three first occurrences
+        tris = np.take_along_axis(tri_rows, order, axis=1)
         return {
-            "quad": np.array(quads, dtype=np.int64).reshape(-1, 4),
-            "tri": np.array(tris, dtype=np.int64).reshape(-1, 3),
+            "quad": np.ascontiguousarray(quads, dtype=np.int64).reshape(-1, 4),
+            "tri": np.ascontiguousarray(tris, dtype=np.int64).reshape(-1, 3),
         }
 
     def boundary_triangles(self, cell_set: str | None = None) -> np.ndarray:
