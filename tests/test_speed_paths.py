@@ -245,7 +245,7 @@ def test_dynamic_residual_kernel_has_the_bits_of_the_numpy_residual(w0):
     R_ref = d.project(r_ref, s)
     Ma, Cv, r, buf = (np.empty((n, 3)) for _ in range(4))
     R, out, sq = np.empty(d.n_gen), np.empty(d.n_gen), np.empty(4)
-    SK._dynamic_residual(*dm._csr, dm.alpha, dm.beta, dm.mass, m.mass, v1, a1, fe, fc, fnc, w1, w0, Cv0, f0,
+    SK._dynamic_residual(*dm.kernel_operands, dm.alpha, dm.beta, dm.mass, m.mass, v1, a1, fe, fc, fnc, w1, w0, Cv0, f0,
                          d.free_dofs, d._nodes_ptr, d._nodes, s.x, d._coms(s), d.weights, Ma, Cv, r, R, buf, out, sq)
     for got, ref in ((Ma, Ma_ref), (Cv, Cv_ref), (r, r_ref), (R, R_ref)):
         np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))

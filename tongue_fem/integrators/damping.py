@@ -50,6 +50,12 @@ class Damping:
         return (B.indptr.astype(np.int64), B.indices.astype(np.int64), np.ascontiguousarray(B.data, dtype=np.float64),
                 True)
 
+    @property
+    def kernel_operands(self) -> tuple:
+        """(block row pointers, block columns, (nb, 3, 3) values, whether there is a K0): K0 in the
+        3 x 3 node blocks the damping kernels read (:mod:`._step_kernels`)."""
+        return self._csr
+
     @classmethod
     def for_model(cls, model) -> "Damping":
         """The model's damping, K0 = model.tangent at the initial state with the passive control."""

@@ -85,7 +85,7 @@ class _DynamicStep:
         R, out, sq = np.empty(d.n_gen), np.empty(d.n_gen), np.empty(4)
         dm = integ.damping
         w0 = self.w0 != 0.0
-        SK._dynamic_residual(*dm._csr, dm.alpha, dm.beta, dm.mass, self._mass, _c(v1), _c(a1), _c(F.elastic),
+        SK._dynamic_residual(*dm.kernel_operands, dm.alpha, dm.beta, dm.mass, self._mass, _c(v1), _c(a1), _c(F.elastic),
                              _c(F.conservative), _c(F.nonconservative), float(self.w1), float(self.w0),
                              _c(self.Cv0) if w0 else v1, _c(self.f0) if w0 else v1, d.free_dofs, d._nodes_ptr,
                              d._nodes, s.x, d._coms(s), d.weights, Ma, Cv, r, R, buf, out, sq)
