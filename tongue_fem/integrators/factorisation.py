@@ -27,7 +27,8 @@ Kinds
 * ``"diagonal"`` (A is diagonal) and ``"identity"`` (n = 0).
 
 Only the lower triangle of A is read by the Cholesky kind: the caller asks for it on symmetric
-matrices only (:func:`is_symmetric`).
+matrices only (:func:`is_symmetric`; :func:`symmetrised` gives that verdict with (A + A^T) / 2 in
+one pass).
 """
 from __future__ import annotations
 
