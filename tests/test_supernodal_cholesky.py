@@ -360,3 +360,16 @@ def test_the_ordering_is_superlus_mmd_of_the_full_factorisation(make):
     for a, b in ((Qk.indptr, Q.indptr), (Qk.indices, Q.indices), (Qk.data, Q.data)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs, (Qp, Qi)), symbolic._ordering(n, Pp, Pi, runs))
+
+
+def test_the_quotient_graph_of_a_pattern_without_diagonal_entries_is_scipys():
+    A = sp.csc_matrix(np.array([[0, 0, 1, 1], [0, 0, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]], float))
+    A.sort_indices()
+    n = A.shape[0]
+    Pp, Pi, runs, Qp, Qi = K._symmetric_runs(n, A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                                             np.zeros(n, np.int64), 1, False)
+    ref = symbolic.quotient_matrix(n, Pp, Pi, runs)
+    got = symbolic.quotient_matrix(n, Pp, Pi, runs, (Qp, Qi))
+    assert ref.nnz == 4  # the diagonal SciPy's sum adds
+    for a, b in ((got.indptr, ref.indptr), (got.indices, ref.indices), (got.data, ref.data)):
+        np.testing.assert_array_equal(a, b)

@@ -198,9 +198,12 @@ def quotient_matrix(n, Pp, Pi, group, quotient=None) -> sp.csc_matrix:
         Q.sort_indices()
         return Q
     Qp, Qi = quotient
-    data = np.full(len(Qi), -1.0)
     col = np.repeat(np.arange(ng), np.diff(Qp))
-    data[Qi == col] += float(np.diff(Qp).max() + 2)  # -1 + (count + 2): the sum SciPy's makes
+    diag = Qi == col
+    if np.count_nonzero(diag) != ng:  # a group without its diagonal: SciPy's sum adds one
+        return quotient_matrix(n, Pp, Pi, group)
+    data = np.full(len(Qi), -1.0)
+    data[diag] += float(np.diff(Qp).max() + 2)  # -1 + (count + 2): the sum SciPy's makes
     idx = np.int32 if len(Qi) < 2 ** 31 - 1 else np.int64
     Q = sp.csc_matrix((data, Qi.astype(idx), Qp.astype(idx)), shape=(ng, ng))
     Q.has_sorted_indices = True
