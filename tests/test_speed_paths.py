@@ -270,3 +270,37 @@ def test_free_dof_increment_and_displacement_kernels_are_numpys_fancy_indexing()
     K._free_difference(x1.reshape(-1), x0.reshape(-1), d.free_dofs, u)
     np.testing.assert_array_equal(u[:d.n_free], (x1 - x0).reshape(-1)[d.free_dofs])
 
+
+
+@pytest.mark.parametrize("fmt", ["csr", "csc", "csc_unsorted"])
+def test_restrict_kernel_has_the_bits_of_scipys_triple_product(fmt):
+    m = _model_with_rigid_end()
+    rig2 = np.flatnonzero((m.X[:, 0] > 0.4 * L) & (m.X[:, 0] < 0.6 * L))  # a second region, mid-span
+    m.rigid_bodies.append(RigidBody.from_nodes("mid", rig2, m.X, m.mass))
+    d = DofMap(m)
+    s = m.initial_state()
+    rng = np.random.default_rng(2)
+    s.x[:] = s.x + 1e-4 * rng.standard_normal(s.x.shape)
+    for rs in s.rigid:
+        rs.com = rs.com + 1e-4
+    K = m.tangent(m.initial_state(), m.passive_control()).tocsr()
+    A = K + sp.diags(rng.uniform(0.5, 2.0, K.shape[0])).tocsr()
+    A.data = A.data * (1 + 1e-3 * rng.standard_normal(A.nnz))  # values not symmetric
+    A.data[:5] = 0.0  # explicit zeros
+    if fmt != "csr":
+        A = A.tocsc()
+        if fmt == "csc_unsorted":
+            perm = np.arange(A.nnz)
+            for j in range(A.shape[1]):  # reverse each column's stored order
+                perm[A.indptr[j]:A.indptr[j + 1]] = perm[A.indptr[j]:A.indptr[j + 1]][::-1]
+            A = sp.csc_matrix((A.data[perm], A.indices[perm], A.indptr), shape=A.shape)
+            A.has_sorted_indices = False
+
+    def bits(M):
+        M = sp.csc_matrix(M, copy=True)
+        M.sort_indices()
+        M.eliminate_zeros()
+        return M.indptr.tolist(), M.indices.tolist(), M.data.view(np.int64).tolist()
+
+    got = d.restrict(A, s)
+    assert got.has_sorted_indices and bits(got) == bits(d.restrict_by_products(A, s))

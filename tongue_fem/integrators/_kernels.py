@@ -127,3 +127,88 @@ def _free_difference(x1f, x0f, free_dofs, u):
     for i in range(free_dofs.shape[0]):
         d = free_dofs[i]
         u[i] = x1f[d] - x0f[d]
+
+
+@njit(cache=True)
+def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
+    """J = T^T A T (n_gen, n_gen) as SciPy's ``(T.T @ A @ T)`` computes it, into CSC arrays with
+    sorted rows (out_p (n_gen + 1,); out_i, out_x at least nnz(A) + 12 n_bodies (3 n) long);
+    returns nnz(J).
+
+    A: CSC (Ap, Ai, Ax; rows sorted) of the nodal operator (3n, 3n); gen (3n,): the generalised
+    index of each free dof, -1 elsewhere; body (3n,): the rigid region of each of its nodes' dofs,
+    -1 elsewhere; Tv (3n, 6): those dofs' rows of T (B_i = [I | -[r_i]x]). SciPy forms X = T^T A
+    first, X[g, j] = sum over the rows i of A's column j in ascending order of A_ij T_ig, then
+    J[g, h] = sum over the rows j of T's column h in ascending order of T_jh X[g, j], each sum from
+    0.0 and each result that is exactly 0 dropped. A free dof's column of T is one 1.0, so J's free
+    block is A's (the products by 1.0 exact) and its rigid rows and columns are those sums, taken
+    here in that order; the zero entries of T and of X add only zeros and are skipped (a sum's
+    value is the same). The result has the values of SciPy's product bit for bit (tested)."""
+    n3 = Ap.shape[0] - 1
+    nr = 6 * n_bodies
+    ng = n_free + nr
+    Xr = np.zeros((nr, n3))  # X's rigid rows
+    for j in range(n3):
+        for p in range(Ap[j], Ap[j + 1]):
+            i = Ai[p]
+            b = body[i]
+            if b >= 0:
+                a = Ax[p]
+                for c in range(6):
+                    t = Tv[i, c]
+                    if t != 0.0:
+                        Xr[6 * b + c, j] += a * t
+    Jfr = np.zeros((n_free, nr))  # free rows, rigid columns
+    Jrr = np.zeros((nr, nr))
+    for j in range(n3):  # T's rows j ascending, for every rigid column h = 6 b + c
+        b = body[j]
+        if b < 0:
+            continue
+        for c in range(6):
+            t = Tv[j, c]
+            if t == 0.0:
+                continue
+            h = 6 * b + c
+            for p in range(Ap[j], Ap[j + 1]):  # X[g, j] = A[dof(g), j] for free g
+                g = gen[Ai[p]]
+                if g >= 0:
+                    x = Ax[p]
+                    if x != 0.0:
+                        Jfr[g, h] += t * x
+            for g in range(nr):
+                x = Xr[g, j]
+                if x != 0.0:
+                    Jrr[g, h] += t * x
+    nnz = 0
+    out_p[0] = 0
+    col = 0
+    for j in range(n3):  # the free columns, in generalised order (free dofs ascending)
+        if gen[j] < 0:
+            continue
+        for p in range(Ap[j], Ap[j + 1]):
+            g = gen[Ai[p]]
+            if g >= 0 and Ax[p] != 0.0:
+                out_i[nnz] = g
+                out_x[nnz] = Ax[p]
+                nnz += 1
+        for g in range(nr):
+            if Xr[g, j] != 0.0:
+                out_i[nnz] = n_free + g
+                out_x[nnz] = Xr[g, j]
+                nnz += 1
+        col += 1
+        out_p[col] = nnz
+    for h in range(nr):
+        for g in range(n_free):
+            if Jfr[g, h] != 0.0:
+                out_i[nnz] = g
+                out_x[nnz] = Jfr[g, h]
+                nnz += 1
+        for g in range(nr):
+            if Jrr[g, h] != 0.0:
+                out_i[nnz] = n_free + g
+                out_x[nnz] = Jrr[g, h]
+                nnz += 1
+        col += 1
+        out_p[col] = nnz
+    return nnz

@@ -205,10 +205,36 @@ class DofMap:
         return float(np.sqrt(K._weighted_sq_norm(q, self.weights)))
 
     def restrict(self, A, state):
-        """T^T A T (n_gen, n_gen) CSC for a nodal operator A (3n, 3n) (a slice without rigid regions)."""
+        """T^T A T (n_gen, n_gen) CSC for a nodal operator A (3n, 3n): a slice without rigid regions,
+        else a kernel with the sums of SciPy's ``(T.T @ A @ T)`` in their order (the same values,
+        sorted rows; :meth:`restrict_by_products` is that product)."""
         if not self.rigid_bodies:
             fd = self.free_dofs
             return A.tocsr()[fd][:, fd].tocsc()
+        Ac = A if sp.isspmatrix_csc(A) else sp.csr_matrix(A).tocsc()  # the conversion SciPy's product makes
+        n3 = 3 * self.n_nodes
+        gen = np.full(n3, -1, np.int64)
+        gen[self.free_dofs] = np.arange(self.n_free)
+        body = np.full(n3, -1, np.int64)
+        Tv = np.zeros((n3, 6))
+        for b, _, rb, _, r in self._rigid(state):
+            dofs = (3 * rb.nodes[:, None] + np.arange(3)).reshape(-1)
+            body[dofs] = b
+            Tv[dofs] = rigid_block(r).reshape(-1, 6)  # T's rows there, as T(state) stores them
+        nr = 6 * len(self.rigid_bodies)
+        cap = Ac.nnz + 2 * nr * self.n_free + nr * nr
+        out_p, out_i, out_x = np.empty(self.n_gen + 1, np.int64), np.empty(cap, np.int64), np.empty(cap)
+        nnz = K._restrict(Ac.indptr.astype(np.int64), Ac.indices.astype(np.int64),
+                          np.ascontiguousarray(Ac.data, dtype=np.float64), gen, body, Tv, self.n_free,
+                          len(self.rigid_bodies), out_p, out_i, out_x)
+        idx = np.int32 if max(nnz, self.n_gen) < 2 ** 31 - 1 else np.int64
+        J = sp.csc_matrix((out_x[:nnz].copy(), out_i[:nnz].astype(idx), out_p.astype(idx)),
+                          shape=(self.n_gen, self.n_gen))
+        J.has_sorted_indices = True
+        return J
+
+    def restrict_by_products(self, A, state):
+        """T^T A T by SciPy's sparse products (the reference of :meth:`restrict`'s kernel)."""
         T = self.T(state)
         return (T.T @ A @ T).tocsc()
 
