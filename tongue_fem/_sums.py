@@ -100,8 +100,8 @@ def _max_distance(x, X):
     for i in range(x.shape[0]):
         a, b, c = x[i, 0] - X[i, 0], x[i, 1] - X[i, 1], x[i, 2] - X[i, 2]
         d = np.sqrt((a * a + b * b) + c * c)
-        if d > best or d != d:
+        if d != d:  # NaN, as np.max gives it
+            return d
+        if d > best:
             best = d
-            if d != d:
-                return d
     return best

@@ -236,13 +236,11 @@ class Model:
     def element_tangent(self, x: np.ndarray, control: Control) -> sp.csr_matrix:
         """The element blocks' stiffness d^2W/dx^2 (3n, 3n) [N/m] at positions x (n, 3), node-major dofs."""
         n3 = 3 * self.n_nodes
-        if len(self.blocks) == 1:  # (the sum with an empty matrix below gives its entries unchanged)
-            b = self.blocks[0]
-            return b.tangent(x, control.element_scale[b.offset:b.offset + b.n_elements])
-        K = sp.csr_matrix((n3, n3))
+        K = None  # the first block's matrix itself (a sum with an empty one gave its entries unchanged)
         for b in self.blocks:
-            K = K + b.tangent(x, control.element_scale[b.offset:b.offset + b.n_elements])
-        return K.tocsr()
+            Kb = b.tangent(x, control.element_scale[b.offset:b.offset + b.n_elements])
+            K = Kb if K is None else K + Kb
+        return sp.csr_matrix((n3, n3)) if K is None else K.tocsr()
 
     def component_tangent(self, state: State, control: Control) -> sp.csr_matrix:
         """The force components' stiffness -df/dx (3n, 3n) [N/m] (elements excluded)."""

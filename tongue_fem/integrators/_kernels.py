@@ -132,7 +132,8 @@ def _free_difference(x1f, x0f, free_dofs, u):
 @njit(cache=True)
 def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
     """J = T^T A T (n_gen, n_gen) as SciPy's ``(T.T @ A @ T)`` computes it, into CSC arrays with
-    sorted rows (out_p (n_gen + 1,); out_i, out_x at least nnz(A) + 12 n_bodies (3 n) long);
+    sorted rows (out_p (n_gen + 1,); out_i, out_x at least
+    nnz(A) + 2 nr n_free + nr^2 long, nr = 6 n_bodies);
     returns nnz(J).
 
     A: CSC (Ap, Ai, Ax; rows sorted) of the nodal operator (3n, 3n); gen (3n,): the generalised
@@ -146,8 +147,7 @@ def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
     value is the same). The result has the values of SciPy's product bit for bit (tested)."""
     n3 = Ap.shape[0] - 1
     nr = 6 * n_bodies
-    ng = n_free + nr
-    Xr = np.zeros((nr, n3))  # X's rigid rows
+    Xt = np.zeros((n3, nr))  # X's rigid rows, transposed: Xt[j, g] = X[n_free + g, j]
     for j in range(n3):
         for p in range(Ap[j], Ap[j + 1]):
             i = Ai[p]
@@ -157,9 +157,9 @@ def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
                 for c in range(6):
                     t = Tv[i, c]
                     if t != 0.0:
-                        Xr[6 * b + c, j] += a * t
-    Jfr = np.zeros((n_free, nr))  # free rows, rigid columns
-    Jrr = np.zeros((nr, nr))
+                        Xt[j, 6 * b + c] += a * t
+    Jf = np.zeros((nr, n_free))  # the rigid columns: Jf[h, g] free rows, Jr[h, g] rigid rows
+    Jr = np.zeros((nr, nr))
     for j in range(n3):  # T's rows j ascending, for every rigid column h = 6 b + c
         b = body[j]
         if b < 0:
@@ -171,14 +171,11 @@ def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
             h = 6 * b + c
             for p in range(Ap[j], Ap[j + 1]):  # X[g, j] = A[dof(g), j] for free g
                 g = gen[Ai[p]]
-                if g >= 0:
-                    x = Ax[p]
-                    if x != 0.0:
-                        Jfr[g, h] += t * x
+                if g >= 0 and Ax[p] != 0.0:
+                    Jf[h, g] += t * Ax[p]
             for g in range(nr):
-                x = Xr[g, j]
-                if x != 0.0:
-                    Jrr[g, h] += t * x
+                if Xt[j, g] != 0.0:
+                    Jr[h, g] += t * Xt[j, g]
     nnz = 0
     out_p[0] = 0
     col = 0
@@ -191,24 +188,23 @@ def _restrict(Ap, Ai, Ax, gen, body, Tv, n_free, n_bodies, out_p, out_i, out_x):
                 out_i[nnz] = g
                 out_x[nnz] = Ax[p]
                 nnz += 1
-        for g in range(nr):
-            if Xr[g, j] != 0.0:
-                out_i[nnz] = n_free + g
-                out_x[nnz] = Xr[g, j]
-                nnz += 1
+        nnz = _append_nonzeros(Xt[j], n_free, out_i, out_x, nnz)
         col += 1
         out_p[col] = nnz
     for h in range(nr):
-        for g in range(n_free):
-            if Jfr[g, h] != 0.0:
-                out_i[nnz] = g
-                out_x[nnz] = Jfr[g, h]
-                nnz += 1
-        for g in range(nr):
-            if Jrr[g, h] != 0.0:
-                out_i[nnz] = n_free + g
-                out_x[nnz] = Jrr[g, h]
-                nnz += 1
+        nnz = _append_nonzeros(Jf[h], 0, out_i, out_x, nnz)
+        nnz = _append_nonzeros(Jr[h], n_free, out_i, out_x, nnz)
         col += 1
         out_p[col] = nnz
+    return nnz
+
+
+@njit(cache=True, inline="always")
+def _append_nonzeros(v, row0, out_i, out_x, nnz):
+    """Append the nonzero entries of the column part v as rows row0 + k; returns the new count."""
+    for k in range(v.shape[0]):
+        if v[k] != 0.0:
+            out_i[nnz] = row0 + k
+            out_x[nnz] = v[k]
+            nnz += 1
     return nnz

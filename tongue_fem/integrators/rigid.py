@@ -156,18 +156,21 @@ class DofMap:
             yield b, self.n_free + 6 * b, rb, rs, state.x[rb.nodes] - rs.com
 
     # ------------------------------------------------------------ velocity map
+    def _rigid_rows(self, state):
+        """(region index, first generalised index, its nodes' dofs (3k,), T's rows there (3k, 6)):
+        B_i = [I | -[r_i]x] of each node, as T stores them."""
+        for b, c0, rb, _, r in self._rigid(state):
+            yield b, c0, (3 * rb.nodes[:, None] + np.arange(3)).reshape(-1), rigid_block(r).reshape(-1, 6)
+
     def T(self, state) -> sp.csr_matrix:
         """(3 n_nodes, n_gen) map of generalised velocities to nodal velocities at ``state``."""
         n3 = 3 * self.n_nodes
         rows = [self.free_dofs]
         cols = [np.arange(self.n_free)]
         vals = [np.ones(self.n_free)]
-        for _, c0, rb, _, r in self._rigid(state):
-            blk = rigid_block(r)  # (k,3,6)
-            rr = np.repeat((3 * rb.nodes[:, None] + np.arange(3)), 6, axis=1).ravel()
-            cc = np.tile(c0 + np.arange(6), 3 * len(r))
-            rows.append(rr)
-            cols.append(cc)
+        for _, c0, dofs, blk in self._rigid_rows(state):
+            rows.append(np.repeat(dofs, 6))
+            cols.append(np.tile(c0 + np.arange(6), len(dofs)))
             vals.append(blk.reshape(-1))
         return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n3, self.n_gen))
 
@@ -217,10 +220,9 @@ class DofMap:
         gen[self.free_dofs] = np.arange(self.n_free)
         body = np.full(n3, -1, np.int64)
         Tv = np.zeros((n3, 6))
-        for b, _, rb, _, r in self._rigid(state):
-            dofs = (3 * rb.nodes[:, None] + np.arange(3)).reshape(-1)
+        for b, _, dofs, blk in self._rigid_rows(state):
             body[dofs] = b
-            Tv[dofs] = rigid_block(r).reshape(-1, 6)  # T's rows there, as T(state) stores them
+            Tv[dofs] = blk
         nr = 6 * len(self.rigid_bodies)
         cap = Ac.nnz + 2 * nr * self.n_free + nr * nr
         out_p, out_i, out_x = np.empty(self.n_gen + 1, np.int64), np.empty(cap, np.int64), np.empty(cap)
