@@ -208,14 +208,14 @@ def test_the_analysis_digest_is_reused_only_for_the_same_pattern_and_node_blocks
     A.sort_indices()
     g = np.arange(30) // 3
     a1 = symbolic.analyse(A, g)
-    assert symbolic._last_digest(A.copy(), g) is not None
+    assert symbolic._last_digest(A.copy(), g, "mmd") is not None
     assert symbolic.analyse(A.copy(), g) is a1
     C = A.tolil()
     C[0, 29] = C[29, 0] = 1e-3
     C = C.tocsc()
-    assert symbolic._last_digest(C, g) is None  # another pattern: hashed again
+    assert symbolic._last_digest(C, g, "mmd") is None  # another pattern: hashed again
     assert symbolic.analyse(C, g) is not a1
-    assert symbolic._last_digest(C, g[::-1].copy()) is None  # other node blocks: hashed again
+    assert symbolic._last_digest(C, g[::-1].copy(), "mmd") is None  # other node blocks: hashed again
     assert symbolic.analyse(A, None) is not a1
 
 

@@ -354,12 +354,13 @@ def test_the_ordering_is_superlus_mmd_of_the_full_factorisation(make):
     lu = spla.splu(Q, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     rank = np.empty(ng, np.int64)
     rank[np.argsort(np.asarray(lu.perm_c, np.int64))] = np.arange(ng)
-    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs), np.argsort(rank[runs], kind="stable"))
+    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs, how="mmd")[0], np.argsort(rank[runs], kind="stable"))
     # the quotient graph from the analysis kernel is SciPy's G P G^T, values and all
     Qk = symbolic.quotient_matrix(n, Pp, Pi, runs, (Qp, Qi))
     for a, b in ((Qk.indptr, Q.indptr), (Qk.indices, Q.indices), (Qk.data, Q.data)):
         np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs, (Qp, Qi)), symbolic._ordering(n, Pp, Pi, runs))
+    np.testing.assert_array_equal(symbolic._ordering(n, Pp, Pi, runs, (Qp, Qi), "mmd")[0],
+                                  symbolic._ordering(n, Pp, Pi, runs, how="mmd")[0])
 
 
 def test_the_quotient_graph_of_a_pattern_without_diagonal_entries_is_scipys():

@@ -441,6 +441,15 @@ def _inverse(perm):
 
 
 @njit(cache=True)
+def _fill(n, Pp, Pi, perm):
+    """Nonzeros of the Cholesky factor (diagonal included) of the symmetric pattern (Pp, Pi: CSC,
+    both triangles) in the order perm (new -> old): the column counts of the permuted pattern's
+    elimination tree (:mod:`~tongue_fem.cholesky.ordering` compares candidate orderings by it)."""
+    Up, Ui = _permuted_upper(n, Pp, Pi, perm, _inverse(perm))
+    return np.sum(_column_counts(n, Up, Ui, _etree(n, Up, Ui)))
+
+
+@njit(cache=True)
 def _symbolic(n, Pp, Pi, perm0, Ap, Ai, relax_cols, relax_zero):
     """Steps 2-4 of the analysis (:mod:`~tongue_fem.cholesky.symbolic`) in one compiled entry: the
     elimination tree of the symmetric pattern (Pp, Pi) in the fill-reducing order perm0, its

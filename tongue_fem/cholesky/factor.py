@@ -33,17 +33,20 @@ class SupernodalCholesky:
         <tongue_fem.integrators.rigid.DofMap.groups>`), or None: the analysis of the pattern closed
         under node blocks, which the matrices of one mesh share (:mod:`~tongue_fem.cholesky.symbolic`)
 
+    ordering : "mmd", "nd", "auto" or None ("mmd"), the fill-reducing ordering of the analysis
+        (:mod:`~tongue_fem.cholesky.ordering`; ``TONGUE_FEM_ORDERING`` overrides it)
+
     Raises NotPositiveDefinite (a ValueError) naming the original row/column of the failed pivot.
     """
 
-    def __init__(self, A, groups=None):
+    def __init__(self, A, groups=None, ordering: str | None = None):
         A = sp.csc_matrix(A)
         if A.shape[0] != A.shape[1]:
             raise ValueError(f"the Cholesky factor needs a square matrix, got {A.shape}")
         if not A.has_sorted_indices:
             A = A.sorted_indices()
         self.n = A.shape[0]
-        self.analysis: Analysis = analyse(A, groups)
+        self.analysis: Analysis = analyse(A, groups, ordering)
         an = self.analysis
         self.Lx = np.empty(int(an.px[-1]))  # panels, column-major
         q = np.diff(an.rp) - np.diff(an.first)  # rows below each supernode's columns

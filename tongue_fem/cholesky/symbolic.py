@@ -4,11 +4,10 @@ row structures of the factor, made once per sparsity pattern and kept.
 Steps (Davis, "Direct Methods for Sparse Linear Systems", SIAM 2006, ch. 4 and 7; Liu, Ng & Peyton,
 SIAM J. Matrix Anal. Appl. 14, 1993, for supernodes):
 
-1. a fill-reducing ordering: SuperLU's multiple minimum degree on A^T + A (``MMD_AT_PLUS_A``,
-   the same ordering the SciPy fallback uses) of the quotient graph of runs of columns with one
-   pattern (a node's degrees of freedom), taken from an incomplete factorisation (every entry
-   dropped: only the ordering is wanted) of a diagonally dominant matrix of that graph (so that it
-   needs no pivoting);
+1. a fill-reducing ordering of the quotient graph of runs of columns with one pattern (a node's
+   degrees of freedom): the better of SuperLU's multiple minimum degree on A^T + A and METIS's
+   nested dissection by the fill they give (:mod:`~tongue_fem.cholesky.ordering`;
+   ``TONGUE_FEM_ORDERING`` picks one);
 2. the elimination tree of the permuted matrix and its postorder (which makes every supernode a
    run of consecutive columns); the ordering is the composition;
 3. column counts of L from the row subtrees; fundamental supernodes (column j + 1 joins j's when
@@ -47,6 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import _kernels as K
+from . import ordering as _ord
 
 RELAX = ((4, 1.0), (16, 0.8), (48, 0.1))  # merge while columns <= c and zero fraction <= z
 _CACHE: "OrderedDict[bytes, Analysis]" = OrderedDict()
@@ -75,6 +75,7 @@ class Analysis:
     px: np.ndarray
     amap: np.ndarray
     nnz_L: int
+    ordering: str = "mmd"
 
     @property
     def n_supernodes(self) -> int:
@@ -112,11 +113,12 @@ def _cached(key: bytes, make) -> Analysis:
     return an
 
 
-def analyse(A, groups: np.ndarray | None = None) -> Analysis:
+def analyse(A, groups: np.ndarray | None = None, ordering: str | None = None) -> Analysis:
     """The symbolic analysis of the CSC matrix A (sorted indices), kept per pattern (a small LRU:
     a run refactorises the same pattern many times). groups : (n,) int64, the node of each row and
     column, or None: the analysis of A's pattern closed under node blocks (module docstring), with
-    the assembly map of A's own pattern."""
+    the assembly map of A's own pattern. ordering : "mmd", "nd", "auto" or None ("mmd"; the
+    environment's ``TONGUE_FEM_ORDERING`` overrides it: :func:`.ordering.method`)."""
     A = sp.csc_matrix(A)
     if not A.has_sorted_indices:
         A = A.sorted_indices()
@@ -125,13 +127,15 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
         groups = np.ascontiguousarray(groups, np.int64)
         if groups.shape != (n,):
             raise ValueError(f"groups: expected ({n},), got {groups.shape}")
-    digest = _last_digest(A, groups)
+    how = _ord.method(ordering)
+    digest = _last_digest(A, groups, how)
     if digest is None:
         h = hashlib.sha256(pattern_key(A))
         if groups is not None:
             h.update(groups.tobytes())
+        h.update(how.encode())
         digest = h.digest()
-        _remember(A, groups, digest)
+        _remember(A, groups, how, digest)
 
     def make() -> Analysis:
         Ap, Ai = A.indptr.astype(np.int64), A.indices.astype(np.int64)
@@ -144,10 +148,11 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
         hp = hashlib.sha256()
         hp.update(memoryview(Pp).cast("B"))
         hp.update(memoryview(Pi).cast("B"))
+        hp.update(how.encode())
         first_map = []  # the assembly map comes with the analysis of the pattern's first matrix
 
         def base() -> Analysis:
-            an = _analyse(n, Pp, Pi, runs, Ap, Ai, (Qp, Qi))
+            an = _analyse(n, Pp, Pi, runs, Ap, Ai, (Qp, Qi), how)
             first_map.append(True)
             return an
 
@@ -161,26 +166,27 @@ def analyse(A, groups: np.ndarray | None = None) -> Analysis:
     return _cached(digest, make)
 
 
-_LAST: list = []  # [(indptr, indices, groups, digest)] of the last pattern hashed (copies)
+_LAST: list = []  # [(indptr, indices, groups, ordering, digest)] of the last pattern hashed (copies)
 
 
-def _last_digest(A, groups) -> bytes | None:
-    """The digest of A's pattern and ``groups`` when they equal the last ones hashed (a run's
-    refactorisations: comparing the arrays costs ~0.1 ms where hashing them cost ~1 ms), else None."""
+def _last_digest(A, groups, how: str) -> bytes | None:
+    """The digest of A's pattern, ``groups`` and the ordering method when they equal the last ones
+    hashed (a run's refactorisations: comparing the arrays costs ~0.1 ms where hashing them cost
+    ~1 ms), else None."""
     with _LOCK:
         if not _LAST:
             return None
-        p, i, g, digest = _LAST[0]
-    same = (A.indptr.dtype == p.dtype and A.indices.dtype == i.dtype and len(A.indptr) == len(p)
+        p, i, g, h, digest = _LAST[0]
+    same = (h == how and A.indptr.dtype == p.dtype and A.indices.dtype == i.dtype and len(A.indptr) == len(p)
             and len(A.indices) == len(i) and (g is None) == (groups is None)
             and np.array_equal(A.indptr, p) and np.array_equal(A.indices, i)
             and (g is None or np.array_equal(groups, g)))
     return digest if same else None
 
 
-def _remember(A, groups, digest: bytes) -> None:
+def _remember(A, groups, how: str, digest: bytes) -> None:
     with _LOCK:
-        _LAST[:] = [(A.indptr.copy(), A.indices.copy(), None if groups is None else groups.copy(), digest)]
+        _LAST[:] = [(A.indptr.copy(), A.indices.copy(), None if groups is None else groups.copy(), how, digest)]
 
 
 def quotient_matrix(n, Pp, Pi, group, quotient=None) -> sp.csc_matrix:
@@ -210,34 +216,25 @@ def quotient_matrix(n, Pp, Pi, group, quotient=None) -> sp.csc_matrix:
     return Q
 
 
-def _ordering(n, Pp, Pi, group, quotient=None) -> np.ndarray:
-    """SuperLU's MMD ordering on A^T + A (step 1; Pp, Pi its pattern) as perm (new -> old),
-    computed on the quotient graph of the column runs with identical patterns (``group``: a
-    node's degrees of freedom, about ten times fewer entries; :func:`quotient_matrix`) and
-    expanded run by run. SuperLU's perm_c gives the new position of each column, so the group
-    order is its inverse."""
-    import scipy.sparse.linalg as spla
-
+def _ordering(n, Pp, Pi, group, quotient=None, how: str | None = None) -> tuple[np.ndarray, str]:
+    """The fill-reducing ordering of step 1 as perm (new -> old) and its name: the order of the
+    quotient graph of the column runs with identical patterns (``group``: a node's degrees of
+    freedom, about ten times fewer entries; :func:`quotient_matrix`) by
+    :func:`.ordering.choose` (``how``: "auto", "mmd" or "nd"; None: ``TONGUE_FEM_ORDERING``),
+    expanded run by run."""
     ng = int(group[-1]) + 1 if n else 0
-    Q = quotient_matrix(n, Pp, Pi, group, quotient)
-    opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    try:  # the ordering without the full factorisation: an incomplete one that drops every entry
-        # (SuperLU orders the columns before either; ICP tongue: 2.1 against 5.4 ms)
-        lu = spla.spilu(Q, drop_tol=1e300, fill_factor=1, **opts)
-    except RuntimeError:  # pragma: no cover - the diagonally dominant Q factorises
-        lu = spla.splu(Q, **opts)
-    order = np.argsort(np.asarray(lu.perm_c, np.int64))
+    order, name = _ord.choose(quotient_matrix(n, Pp, Pi, group, quotient), how)
     rank = np.empty(ng, np.int64)
     rank[order] = np.arange(ng, dtype=np.int64)
-    return np.argsort(rank[group], kind="stable").astype(np.int64)
+    return np.argsort(rank[group], kind="stable").astype(np.int64), name
 
 
-def _analyse(n, Pp, Pi, runs, Ap, Ai, quotient=None) -> Analysis:
+def _analyse(n, Pp, Pi, runs, Ap, Ai, quotient=None, how: str | None = None) -> Analysis:
     """Steps 1-4 on the symmetric pattern (Pp, Pi) with its column runs (and their quotient
-    graph's pattern, when known): the ordering (SciPy), then one compiled kernel
+    graph's pattern, when known): the ordering (``how``, :func:`_ordering`), then one compiled kernel
     (:func:`~tongue_fem.cholesky._kernels._symbolic`), the assembly map being that of the CSC
     pattern (Ap, Ai)."""
-    perm0 = _ordering(n, Pp, Pi, runs, quotient)
+    perm0, name = _ordering(n, Pp, Pi, runs, quotient, how)
     rc = np.array([c for c, _ in RELAX], np.int64)
     rz = np.array([z for _, z in RELAX], np.float64)
     perm, iperm, first, snode, rp, ri, px, amap = K._symbolic(n, Pp, Pi, perm0, Ap, Ai, rc, rz)
@@ -246,4 +243,4 @@ def _analyse(n, Pp, Pi, runs, Ap, Ai, quotient=None) -> Analysis:
     nnz_L = int(np.sum(k * m - k * (k - 1) // 2))
     for a in (perm, iperm, first, snode, rp, ri, px, amap):
         a.setflags(write=False)
-    return Analysis(n, perm, iperm, first, snode, rp, ri, px, amap, nnz_L)
+    return Analysis(n, perm, iperm, first, snode, rp, ri, px, amap, nnz_L, name)

@@ -98,14 +98,15 @@ class Damping:
             A = A + (cc * self.beta) * self.K0
         return A
 
-    def factorise(self, dofs, state, c: float, key=None) -> Factorisation:
+    def factorise(self, dofs, state, c: float, key=None, ordering: str | None = None) -> Factorisation:
         """T^T (M + c C) T on the generalised dofs of ``dofs`` at ``state``, factorised.
 
         A diagonal solve when the operator is diagonal (no beta term or c = 0, no rigid region),
         else the sparse Cholesky of this SPD operator (:mod:`~tongue_fem.integrators.factorisation`;
         SuperLU in symmetric mode with minimum degree on A^T + A where the wheel is absent). ``key``
-        is stored with it. Raises SimulationError when it is singular (a free
-        node without mass).
+        is stored with it; ``ordering`` is the Cholesky analysis' fill-reducing ordering
+        (:class:`~tongue_fem.integrators.factorisation.Factorisation`). Raises SimulationError when
+        it is singular (a free node without mass).
         """
         T = dofs.T(state)
         A = (T.T @ self.matrix(1.0, c) @ T).tocsc()
@@ -117,7 +118,7 @@ class Damping:
         try:
             return Factorisation(A, "cholesky", dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                                options=dict(SymmetricMode=True)), key=key, rotations=rot,
-                                 groups=dofs.groups)
+                                 groups=dofs.groups, ordering=ordering)
         except RuntimeError as exc:
             raise SimulationError(f"the damping operator is singular ({exc}); is a node without mass left free?",
                                   status="error") from exc

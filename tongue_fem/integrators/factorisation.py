@@ -150,10 +150,10 @@ class _Cholesky:
     (cholespy 2.2.0, src/cholesky_solver.cpp), which corrupts the heap when they belong to NumPy.
     """
 
-    def __init__(self, A, groups=None):
+    def __init__(self, A, groups=None, ordering: str | None = None):
         self.backend = cholesky_backend()
         if self.backend == "supernodal":
-            self._c = SupernodalCholesky(A, groups)  # NotPositiveDefinite is a ValueError
+            self._c = SupernodalCholesky(A, groups, ordering)  # NotPositiveDefinite is a ValueError
             self.solve = self._c.solve
             return
         Lo = sp.tril(A, format="csr")
@@ -181,14 +181,19 @@ class Factorisation:
     (an integrator's step or Newton coefficients); rotations : the rigid regions' rotations (3, 3)
     when it was made (a reuse test). ``kind`` holds the kind in use after any fallback.
     groups : (n,) int64, the node of each row and column (DofMap.groups) for the supernodal
-    Cholesky's analysis, or None. Raises RuntimeError (SuperLU's) when A is singular.
+    Cholesky's analysis, or None. ordering : the supernodal analysis' fill-reducing ordering
+    ("mmd", "nd" or "auto": :mod:`tongue_fem.cholesky.ordering`; None: "mmd"; the environment's
+    ``TONGUE_FEM_ORDERING`` overrides it). Raises RuntimeError (SuperLU's) when A is singular.
     """
 
     groups = None  # (the default of a Factorisation pickled before it had groups)
+    ordering = None  # (and before it had an ordering)
 
-    def __init__(self, A, kind: str = "lu", lu_options: dict | None = None, key=None, rotations=(), groups=None):
+    def __init__(self, A, kind: str = "lu", lu_options: dict | None = None, key=None, rotations=(), groups=None,
+                 ordering: str | None = None):
         self.A = A
         self.groups = groups
+        self.ordering = ordering
         self.kind = kind
         self.lu_options = dict(lu_options or {})
         self.key = key
@@ -207,7 +212,7 @@ class Factorisation:
             if self.kind == "cholesky":
                 if HAVE_CHOLESKY:
                     try:
-                        chol = _Cholesky(self.A, self.groups)
+                        chol = _Cholesky(self.A, self.groups, self.ordering)
                         self._solve, self.backend = chol.solve, chol.backend
                         return
                     except NotPositiveDefinite:  # not positive definite: the LU below
