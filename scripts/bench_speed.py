@@ -212,19 +212,23 @@ def solver_table() -> list:
     J = ((J + J.T) * 0.5).tocsc()
     junk = np.zeros(32 * 2 ** 20 // 8)
     lu_opts = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    solvers = [("cholesky", "supernodal")] + ([("cholesky", "cholespy")] if HAVE_CHOLESPY else []) + [("lu", None)]
+    # the supernodal Cholesky with either ordering (cholesky.ordering: the explicit integrator's damping
+    # operator asks "auto", the implicit and equilibrium factors keep "mmd")
+    solvers = [("cholesky", "supernodal", "mmd"), ("cholesky", "supernodal", "auto")] + \
+        ([("cholesky", "cholespy", None)] if HAVE_CHOLESPY else []) + [("lu", None, None)]
     for name, A in (("damping operator T^T (M + dt/2 C) T", A_damp), ("Newton matrix (backward Euler, 10 ms)", J)):
         r = np.random.default_rng(0).standard_normal(A.shape[0])
-        for kind, backend in solvers:
+        for kind, backend, ordering in solvers:
             if backend:
                 os.environ[BACKEND_ENV] = backend
             if symbolic is not None:
                 symbolic._CACHE.clear()
+            extra = {"ordering": ordering} if ordering else {}
             t0 = time.perf_counter()
-            F = Factorisation(A, kind, lu_opts, groups=groups)
+            F = Factorisation(A, kind, lu_opts, groups=groups, **extra)
             t_first = time.perf_counter() - t0
             t0 = time.perf_counter()
-            F = Factorisation(A, kind, lu_opts, groups=groups)
+            F = Factorisation(A, kind, lu_opts, groups=groups, **extra)
             t_again = time.perf_counter() - t0
             F.solve(r)
             warm, cold = [], []
@@ -247,6 +251,7 @@ def solver_table() -> list:
                 row["L+U nnz"] = int(lu.L.nnz + lu.U.nnz)
             elif F.backend == "supernodal":
                 row["L nnz"] = int(F._solve.__self__.nnz)
+                row["ordering"] = F._solve.__self__.analysis.ordering
             rows.append(row)
     os.environ.pop(BACKEND_ENV, None)
     return rows
@@ -321,9 +326,10 @@ def main(argv=None) -> int:
     if a.solvers:
         out["solvers"] = solver_table()
         for r in out["solvers"]:
-            print(f"{r['matrix']:40s} {r['backend']:10s} factor {r['factor_first_ms']:6.1f} ms, again "
+            how = f"{r['backend']} {r.get('ordering', '')}".strip()
+            print(f"{r['matrix']:40s} {how:22s} factor {r['factor_first_ms']:6.1f} ms, again "
                   f"{r['factor_again_ms']:6.1f}; solve warm {r['solve_warm_median_us']:6.0f} us, cold "
-                  f"{r['solve_cold_median_us']:6.0f} us")
+                  f"{r['solve_cold_median_us']:6.0f} us" + (f"; L {r['L nnz']:,} nonzeros" if "L nnz" in r else ""))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1, default=float))
     print("wrote", Path(a.out).relative_to(ROOT) if Path(a.out).is_relative_to(ROOT) else a.out)
