@@ -19,8 +19,9 @@ alone. On the ICP tongue nested dissection cuts the factor from 513,453 to ~429,
 numeric factorisation takes ~14 -> ~10 ms. The five METIS calls cost ~20 ms per new pattern, so
 ``auto`` pays where a factor serves many solves: the explicit integrator's damping operator, solved
 at every step, asks for it; the implicit integrators' and the equilibrium's factors (tens to
-hundreds of solves each, their analysis in the run's time) keep ``mmd`` (measured: a preview run
-~4 % slower with ``auto``, a static solve unchanged; scripts/bench_speed.py). The environment's
+hundreds of solves each, their analysis in the run's time) keep ``mmd`` (measured with ``auto``: a 1 s preview run's three
+factorisations took ~98 against ~83 ms, the analysis included, its loop unchanged within the
+noise; a Figure 5 static solve unchanged, 1.29 against 1.27 s warm). The environment's
 ``TONGUE_FEM_ORDERING`` overrides every caller (for comparisons). Another ordering sums the
 factor's entries in another order: solves agree to round-off (~1e-16 relative), and results differ
 in their last bits from those made with another ordering.
