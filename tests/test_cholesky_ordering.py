@@ -120,6 +120,35 @@ def test_without_pymetis_auto_is_minimum_degree(monkeypatch):
 
 
 @needs_metis
+def test_a_failing_metis_leaves_auto_with_minimum_degree_and_nd_raises(monkeypatch):
+    A, groups = _grid_matrix(5, 4, 3)
+    Q = _quotient(A, groups)
+
+    def broken(Q, seed):
+        raise RuntimeError("METIS_ERROR")
+
+    monkeypatch.setattr(O, "nested_dissection", broken)
+    order, name = O.choose(Q, "auto")
+    assert name == "mmd"
+    np.testing.assert_array_equal(order, O.mmd(Q))
+    with pytest.raises(RuntimeError, match="METIS_ERROR"):
+        O.choose(Q, "nd")
+
+
+def test_graphs_without_edges_or_with_parts_are_ordered_and_solved():
+    """A diagonal matrix (no edges), two disconnected blocks with isolated vertices, a 1 x 1 matrix."""
+    D = (sp.identity(12, format="csc") * 2.0).tocsc()
+    assert SupernodalCholesky(D, np.arange(12) // 3, "auto").analysis.ordering == "mmd"
+    B = sp.random(20, 20, density=0.3, random_state=0)
+    B = (sp.block_diag([B + B.T, B + B.T, sp.csc_matrix((3, 3))]) + 50.0 * sp.identity(43)).tocsc()
+    B.sort_indices()
+    F = SupernodalCholesky(B, np.arange(43), "auto")
+    b = np.ones(43)
+    assert np.linalg.norm(B @ F.solve(b) - b) <= 1e-13 * np.linalg.norm(b)
+    assert SupernodalCholesky(sp.csc_matrix(np.array([[4.0]])), None, "auto").solve(np.array([2.0]))[0] == 0.5
+
+
+@needs_metis
 def test_the_explicit_integrators_damping_operator_is_ordered_by_least_fill(icp_dir):
     """On the ICP tongue (the paper scene's damping operator) nested dissection gives a factor with
     at least 10 % fewer nonzeros than minimum degree (measured 16 %); the central-difference

@@ -110,7 +110,12 @@ def choose(Q: sp.csc_matrix, how: str | None = None) -> tuple[np.ndarray, str]:
     if how in ("auto", "mmd") or ng < 2:
         cands.append(("mmd", mmd(Q)))
     if how in ("auto", "nd") and HAVE_METIS and ng >= 2:
-        cands += [(f"nd(seed={s})", nested_dissection(Q, s)) for s in ND_SEEDS]
+        try:
+            cands += [(f"nd(seed={s})", nested_dissection(Q, s)) for s in ND_SEEDS]
+        except (ImportError, OSError, RuntimeError):  # a broken install or a METIS error: minimum degree
+            if how == "nd":
+                raise
+            cands = cands[:1]
     if len(cands) == 1:
         return cands[0][1], cands[0][0]
     fills = [fill(Q, o) for _, o in cands]
