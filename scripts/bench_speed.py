@@ -14,7 +14,7 @@ Each figure comes from a child process (``--child PHASE``) that builds the model
 kernels up and times the loop (wall and process CPU seconds) with per-part timers; the whole
 process is timed from outside. ``--vs DIR`` runs the same children on another checkout of the
 package (e.g. ``git archive <commit> | tar -x -C DIR``) interleaved with this one (A B A B ...), and
-the table gives the minimum over ``--repeats``. Threads: 1 = NUMBA_NUM_THREADS=1 and
+the table gives the minimum over ``--repeats`` and the median beside it (JSON: every repeat). Threads: 1 = NUMBA_NUM_THREADS=1 and
 OMP/OPENBLAS/MKL_NUM_THREADS=1; 2 = two of each and TONGUE_FEM_PARALLEL=1 (threaded element loops).
 ``--solvers`` compares the sparse solvers on the damping operator and the Newton matrix.
 
@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -309,19 +310,24 @@ def main(argv=None) -> int:
                     row[f"{label}_cpu"] = min(cpus) if cpus else None
                     row[f"{label}_run"] = best
                     row[f"{label}_load"] = best["load_average"]
+                    # every repeat and their median: on a noisy machine the minimum of one side can
+                    # fall in a quiet minute the other side never saw
+                    row[f"{label}_all"] = [r[key[phase]] for r in ok]
+                    row[f"{label}_median"] = float(statistics.median(row[f"{label}_all"]))
             if "after" in row:
                 row["meets_target"] = bool(row["after"] <= target[phase])
                 if row.get("after_cpu") is not None:
                     row["meets_target_cpu"] = bool(row["after_cpu"] <= target[phase])
             table.append(row)
     print(f"\n{'figure':42s} {'thr':>3s} {'target':>7s} {'before':>8s} {'after':>8s} {'bef cpu':>8s} {'aft cpu':>8s}"
-          f" {'load':>5s}")
+          f" {'bef med':>8s} {'aft med':>8s} {'load':>5s}")
     for r in table:
         fmt = lambda v: f"{v:8.3f}" if isinstance(v, float) else f"{'-':>8s}"  # noqa: E731
         print(f"{r['figure']:42s} {r['threads']:3d} {r['target']:7.2f} {fmt(r.get('before'))} {fmt(r.get('after'))} "
-              f"{fmt(r.get('before_cpu'))} {fmt(r.get('after_cpu'))} {r.get('after_load', float('nan')):5.1f}")
+              f"{fmt(r.get('before_cpu'))} {fmt(r.get('after_cpu'))} {fmt(r.get('before_median'))} "
+              f"{fmt(r.get('after_median'))} {r.get('after_load', float('nan')):5.1f}")
     out = {"targets": TARGETS, "repeats": a.repeats, "note": "minimum over repeats (wall and CPU each its own "
-           "minimum); shared 2-core machine (load average beside each figure); before = --vs checkout", "vs": "given" if a.vs else None, "table": table,
+           "minimum; every repeat and the median beside them); shared 2-core machine (load average beside each figure); before = --vs checkout", "vs": "given" if a.vs else None, "table": table,
            "load_average_at_end": os.getloadavg()}
     if a.solvers:
         out["solvers"] = solver_table()
