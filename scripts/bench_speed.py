@@ -224,12 +224,11 @@ def solver_table() -> list:
                 os.environ[BACKEND_ENV] = backend
             if symbolic is not None:
                 symbolic._CACHE.clear()
-            extra = {"ordering": ordering} if ordering else {}
             t0 = time.perf_counter()
-            F = Factorisation(A, kind, lu_opts, groups=groups, **extra)
+            F = Factorisation(A, kind, lu_opts, groups=groups, ordering=ordering)
             t_first = time.perf_counter() - t0
             t0 = time.perf_counter()
-            F = Factorisation(A, kind, lu_opts, groups=groups, **extra)
+            F = Factorisation(A, kind, lu_opts, groups=groups, ordering=ordering)
             t_again = time.perf_counter() - t0
             F.solve(r)
             warm, cold = [], []

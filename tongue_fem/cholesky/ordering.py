@@ -31,6 +31,7 @@ Deterministic: the candidates and the choice depend on the pattern alone.
 from __future__ import annotations
 
 import os
+from importlib.util import find_spec
 
 import numpy as np
 import scipy.sparse as sp
@@ -41,13 +42,9 @@ ORDERING_ENV = "TONGUE_FEM_ORDERING"
 METHODS = ("auto", "mmd", "nd")
 ND_SEEDS = (0, 1, 2, 3, 4)
 
-try:  # the METIS wheel (a dependency; without it every ordering is MMD). Found, not imported:
-    # the import (~10 ms) waits for the first nested dissection
-    from importlib.util import find_spec as _find_spec
-
-    HAVE_METIS = _find_spec("pymetis") is not None
-except (ImportError, ValueError):  # pragma: no cover
-    HAVE_METIS = False
+# the METIS wheel (a dependency; without it every ordering is MMD): found, not imported (the
+# import, ~10 ms, waits for the first nested dissection)
+HAVE_METIS = find_spec("pymetis") is not None
 
 
 def method(asked: str | None = None) -> str:
@@ -87,7 +84,7 @@ def nested_dissection(Q: sp.csc_matrix, seed: int) -> np.ndarray:
     off = Q.indices != col  # the graph's edges: the pattern without its diagonal, columns in order
     ptr = np.zeros(ng + 1, np.int64)
     np.cumsum(np.bincount(col[off], minlength=ng), out=ptr[1:])
-    adj = pymetis.CSRAdjacency(ptr.astype(np.int64), Q.indices[off].astype(np.int64))
+    adj = pymetis.CSRAdjacency(ptr, Q.indices[off].astype(np.int64))
     perm, _ = pymetis.nested_dissection(adjacency=adj, options=pymetis.Options(seed=int(seed)))
     return np.asarray(perm, np.int64)
 

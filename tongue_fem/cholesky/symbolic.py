@@ -190,7 +190,8 @@ def _remember(A, groups, how: str, digest: bytes) -> None:
 
 
 def quotient_matrix(n, Pp, Pi, group, quotient=None) -> sp.csc_matrix:
-    """The matrix SuperLU orders: the quotient graph of the runs ``group`` of the pattern (Pp, Pi),
+    """The matrix the ordering reads (:func:`.ordering.choose`: SuperLU's MMD orders it, METIS its
+    off-diagonal graph): the quotient graph of the runs ``group`` of the pattern (Pp, Pi),
     -1 off the diagonal and (its largest column count + 1) on it (diagonally dominant: no pivoting),
     CSC with sorted indices. ``quotient`` (Qp, Qi): its pattern from the analysis kernel
     (:func:`~tongue_fem.cholesky._kernels._quotient`); None: SciPy's G P G^T (the reference)."""
