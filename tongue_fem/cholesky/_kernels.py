@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._simd import dot8
+
 
 @njit(cache=True)
 def _column_of(n, Cp):
@@ -650,31 +652,6 @@ def _factorise(n, Ax, amap, first, snode, rp, ri, px, Lx, W):
     return -1
 
 
-@njit(cache=True, inline="always")
-def _dot8(a, b):
-    """sum_i a[i] b[i] of two equal-length views in a fixed order: eight partial sums over the
-    residues i mod 8 (which the compiler keeps in two vector registers), combined as a tree, plus
-    the tail. The backward substitutions of :func:`_solve` and :func:`_solve_many` use this order."""
-    n = len(a)
-    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
-    i = 0
-    while i + 8 <= n:
-        s0 += a[i] * b[i]
-        s1 += a[i + 1] * b[i + 1]
-        s2 += a[i + 2] * b[i + 2]
-        s3 += a[i + 3] * b[i + 3]
-        s4 += a[i + 4] * b[i + 4]
-        s5 += a[i + 5] * b[i + 5]
-        s6 += a[i + 6] * b[i + 6]
-        s7 += a[i + 7] * b[i + 7]
-        i += 8
-    r = 0.0
-    while i < n:
-        r += a[i] * b[i]
-        i += 1
-    return (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r
-
-
 @njit(cache=True)
 def _solve(first, rp, ri, px, Lx, perm, B, X):
     """X[:, r] = A^-1 B[:, r] for each right-hand side r: y = B[perm], L y' = y, L^T z = y',
@@ -682,10 +659,11 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
     f..f+k, rows R_s) a contiguous buffer t (m,) holds [y_s; the update of the rows below]:
     forward, column j of the panel is an axpy into t (t[j+1:] -= L[j+1:, j] x_j); backward, t holds
     [z_s; z gathered at the rows below]: first y'_j - L21[:, j] . t[k:] for the columns in memory
-    order (a dot over the contiguous column, :func:`_dot8`), then the triangle L11^T from the last
-    column, z_j = (that - L11[j+1:, j] . z[j+1:]) / L[j, j]. One pass over the factor per
-    right-hand side, which reads each stored value once, forward within each panel (as the
-    hardware prefetches). B, X (n, nrhs) float64."""
+    order (a dot over the contiguous column in a fixed order, vectorised:
+    :func:`~tongue_fem.cholesky._simd.dot8`), then the triangle L11^T from the last column,
+    z_j = (that - L11[j+1:, j] . z[j+1:]) / L[j, j]. One pass over the factor per right-hand side,
+    which reads each stored value once, forward within each panel (as the hardware prefetches).
+    B, X (n, nrhs) float64."""
     n, nrhs = B.shape
     ns = len(first) - 1
     y = np.empty(n)
@@ -721,10 +699,10 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             for i in range(m - k):
                 tb[i] = y[Rb[i]]
             for j in range(k):  # y'_j - L21[:, j] . z_below, the columns in memory order
-                ts[j] = y[f + j] - _dot8(Lx[base + j * m + k:base + (j + 1) * m], tb)
+                ts[j] = y[f + j] - dot8(Lx[base + j * m + k:base + (j + 1) * m], tb)
             for j in range(k - 1, -1, -1):  # L11^T z = that, from the last column
                 cj = Lx[base + j * m + j:base + j * m + k]
-                ts[j] = (ts[j] - _dot8(cj[1:], t[j + 1:k])) / cj[0]
+                ts[j] = (ts[j] - dot8(cj[1:], t[j + 1:k])) / cj[0]
             y[f:f + k] = ts[:k]
         for i in range(n):
             X[perm[i], r] = y[i]
@@ -777,13 +755,13 @@ def _solve_many(first, rp, ri, px, Lx, perm, B, X):
             cb = Lx[base + j * m + k:base + (j + 1) * m]
             for r in range(nrhs):
                 tr = T[r]
-                tr[j] = Y[r, f + j] - _dot8(cb, tr[k:m])
+                tr[j] = Y[r, f + j] - dot8(cb, tr[k:m])
         for j in range(k - 1, -1, -1):
             cj = Lx[base + j * m + j:base + j * m + k]
             cb = cj[1:]
             for r in range(nrhs):
                 tr = T[r]
-                tr[j] = (tr[j] - _dot8(cb, tr[j + 1:k])) / cj[0]
+                tr[j] = (tr[j] - dot8(cb, tr[j + 1:k])) / cj[0]
         for r in range(nrhs):
             Y[r, f:f + k] = T[r, :k]
     for r in range(nrhs):
