@@ -48,6 +48,15 @@ def test_dot8_has_the_bits_of_the_reference_order_at_every_length_and_offset():
             assert _dot_of_slices(a, b, o, n) == _reference_dot8(a[o:o + n], b[o:o + n]), (o, n)
 
 
+def test_dot8_called_from_python_runs_the_same_order():
+    """The plain-Python dot8 (for Python callers, or numba's JIT disabled) is the reference too."""
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal(90) * np.exp(rng.uniform(-20, 20, 90))
+    b = rng.standard_normal(90)
+    for n in (0, 1, 7, 8, 9, 63, 90):
+        assert dot8(a[:n], b[:n]) == _reference_dot8(a[:n], b[:n]) == _dot_of_slices(a, b, 0, n)
+
+
 def test_dot8_differs_from_a_sequential_sum_so_the_order_test_can_fail():
     """The data above tell the orders apart (else the bit test would pass for any order)."""
     rng = np.random.default_rng(3)

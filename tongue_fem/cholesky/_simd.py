@@ -15,18 +15,24 @@ as the scalar code does (no fused multiply-add: LLVM contracts fmul/fadd only wh
 the combination above from the lanes of their sum. Every operation is the scalar code's own IEEE
 operation on the same operands, so the result is the same to the bit, on any target (a target
 without 256-bit vectors splits the lanes, with the same operations). On the ICP tongue's damping
-operator the solve took 255 instead of 330 us warm (scripts/bench_speed.py ``--solvers``).
+operator (its nested-dissection factor, 428,547 nonzeros) a solve took 252-254 instead of 311-323
+us with the factor in cache and 461-466 instead of 591-711 us after 32 MB of other traffic (two
+interleaved runs of scripts/bench_speed.py ``--solvers``, one core).
 
-The plain-Python reference of the order is ``tests/test_cholesky_simd.py::_reference_dot8``.
+Called from Python (or with numba's JIT disabled), :func:`dot8` runs the order as plain Python;
+compiled code gets the intrinsic through ``numba.extending.overload``. The tests check both
+against their own reference of the order (``tests/test_cholesky_simd.py``).
+
 Note for maintainers: numba's cache of a kernel that calls :func:`dot8` is keyed on the kernel's
-own file, so a change here needs the cache cleared (or ``_kernels.py`` touched).
+own source file, so after a change here clear the numba cache of ``_kernels.py`` (its
+``__pycache__/_kernels.*.nbi`` and ``.nbc`` files) and of the tests.
 """
 from __future__ import annotations
 
 from llvmlite import ir
 from numba import types
 from numba.core import errors
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 _F64 = ir.DoubleType()
 _V4 = ir.VectorType(_F64, 4)
@@ -38,12 +44,34 @@ def _contiguous_float64(a) -> bool:
     return isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64 and a.layout == "C"
 
 
-@intrinsic
-def dot8(typingctx, a, b):
+def dot8(a, b) -> float:
     """sum_i a[i] b[i] over i < len(a) in the fixed order of the module docstring.
 
-    a, b : 1-D C-contiguous float64 arrays, len(b) >= len(a) (the callers pass equal lengths).
+    a, b : (n,) float64, len(b) >= len(a) (the callers pass equal lengths); in compiled code both
+    1-D C-contiguous (the vector loads need it; anything else is a typing error).
     """
+    n = len(a)
+    s = [0.0] * 8
+    i = 0
+    while i + 8 <= n:
+        for lane in range(8):
+            s[lane] += float(a[i + lane]) * float(b[i + lane])
+        i += 8
+    r = 0.0
+    while i < n:
+        r += float(a[i]) * float(b[i])
+        i += 1
+    return (((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]))) + r
+
+
+@overload(dot8, jit_options={"cache": True})
+def _dot8_overload(a, b):
+    return lambda a, b: _dot8_vectors(a, b)
+
+
+@intrinsic
+def _dot8_vectors(typingctx, a, b):
+    """:func:`dot8` with two <4 x double> accumulators (module docstring)."""
     if not (_contiguous_float64(a) and _contiguous_float64(b)):
         raise errors.TypingError(f"dot8 needs two 1-D C-contiguous float64 arrays, got {a} and {b}")
 
