@@ -116,3 +116,44 @@ def test_palate_pair_from_surface_data_pushes_out_and_reports():
     assert s["hard_palate"]["n_faces"] == 2 and s["hard_palate"]["max_penetration_m"] == pytest.approx(5e-4)
     hist = c.history(state.memory)
     assert hist["contact_force_hard_palate"] == pytest.approx(-f[top, 2].sum()) and hist["contact_force_mandible"] == 0
+
+
+def test_penalty_kernel_has_the_bits_of_the_numpy_expression():
+    """contact._kernels._penalty against fkn * area * (bincount(rows, e_over_h * scale[cells]) / count)."""
+    model, mesh = fake_model()
+    top = mesh.node_sets["z_max"]
+    c = Contact([ContactPair("lid", top, Plane((0, 0, 1.0), (0, 0, -1)), fkn=0.1)])
+    c.stiffness(model)
+    d = c.penalty._stiff_data[0]
+    ne = model.blocks[0].n_elements
+    rng = np.random.default_rng(2)
+    for scale in (None, rng.uniform(1.0, 17.0, ne), np.zeros(0)):
+        ctrl = None if scale is None else SimpleNamespace(element_scale=scale)
+        w = d["e_over_h"] if scale is None or not len(scale) else d["e_over_h"] * scale[d["cells"]]
+        ref = 0.1 * d["area"] * (np.bincount(d["rows"], w, minlength=len(top)) / d["count"])
+        np.testing.assert_array_equal(c.stiffness(model, ctrl)["lid"], ref)
+
+
+def test_penalty_with_too_few_cells_in_the_control_names_the_pair():
+    model, mesh = fake_model()
+    c = Contact([ContactPair("lid", mesh.node_sets["z_max"], Plane((0, 0, 1.0), (0, 0, -1)))])
+    with pytest.raises(IndexError, match="'lid'.*element_scale has 3 cells"):
+        c.stiffness(model, SimpleNamespace(element_scale=np.ones(3)))
+
+
+def test_query_cache_compares_positions_without_the_gather():
+    from tongue_fem.contact import _kernels as CK
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((20, 3))
+    nodes = np.array([3, 7, 11, 19], np.int64)
+    xs = x[nodes].copy()
+    assert CK._rows_equal(x, nodes, xs)
+    xs[2, 1] = np.nextafter(xs[2, 1], np.inf)  # one ulp counts
+    assert not CK._rows_equal(x, nodes, xs)
+    xs = x[nodes].copy()
+    x[7, 0] = np.nan  # NaN is unequal, as in np.array_equal
+    xs[1, 0] = np.nan
+    assert not CK._rows_equal(x, nodes, xs)
+    x[7, 0], xs[1, 0] = -0.0, 0.0  # -0.0 == 0.0, as in np.array_equal
+    assert CK._rows_equal(x, nodes, xs) == np.array_equal(x[nodes], xs)

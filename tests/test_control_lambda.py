@@ -169,6 +169,23 @@ def test_schedule_commands():
     np.testing.assert_allclose(mh, [1.0, 1.0, 0.9, 0.8, 0.8])
 
 
+def test_command_values_kernel_has_the_bits_of_each_schedule_called():
+    """MuscleController.command_values (one kernel for every command) against Schedule.__call__ /
+    the constant of each command, at knots, inside intervals, at a jump, before and after."""
+    X, mus = straight_muscles()
+    fib = MuscleFibers(mus, X)
+    cmds = {"GGP_L": Schedule([(0.0, 1.0), (0.1, 0.9), (0.1, 0.7), (0.3, 0.95)]),  # a jump at 0.1
+            "GGP_R": 0.85,
+            "MH": {"points": [(0.05, 0.8), (0.2, 1.1)], "rate": 1.7, "initial": 1.0}}
+    ctl = LambdaController(mus, fib, commands=cmds)
+    assert ctl._table is not None  # the kernel path is the one tested
+    ts = np.concatenate([[-np.inf, -1.0, 0.0, 0.05, 0.1, 0.3, np.inf], np.random.default_rng(0).uniform(-0.1, 0.5, 400),
+                         np.nextafter(0.1, [-1.0, 1.0])])
+    for t in ts:
+        ref = np.array([c(t) if callable(c) else c for c in ctl.commands])
+        np.testing.assert_array_equal(ctl.command_values(t), ref)
+
+
 def test_schedule_rate_mode_turns_before_reaching():
     s = Schedule([(0.0, 0.5), (0.1, 1.0)], rate=2.0, initial=1.0)  # heads to 0.5, turns back at 0.1
     np.testing.assert_allclose([s(0.05), s(0.1), s(0.15), s(0.2), s(0.3)], [0.9, 0.8, 0.9, 1.0, 1.0])

@@ -1,5 +1,6 @@
-"""Numba kernels of the contact component (private): the normal forces and the after-step
-multiplier update of a frictionless pair, the same operations as the NumPy code of
+"""Numba kernels of the contact component (private): the penalty stiffness of a pair, the normal
+forces and the after-step multiplier update of a frictionless pair, the same operations as the
+NumPy code of
 :class:`~tongue_fem.contact.contact.Contact` (its friction path), bit for bit: element-wise
 operations in the same order, and sums by NumPy's own pairwise summation (:func:`tongue_fem._sums._np_sum`).
 
@@ -19,6 +20,30 @@ MODES = {"off": 0, "always": 1, "quasi_static": 2, "pressing": 3}
 def _max0(x):
     """np.maximum(0.0, x): x when x > 0 or NaN, else 0.0."""
     return x if (x > 0.0 or x != x) else 0.0
+
+
+@njit(cache=True)
+def _penalty(rows, cells, e_over_h, count, area, fkn, scale, has_scale, out):
+    """out (k,) [N/m] = fkn area (bincount(rows, e_over_h scale[cells]) / count): the penalty
+    stiffness of :mod:`~tongue_fem.contact.penalty` (without ``has_scale``: e_over_h unscaled), each
+    node's terms added in the order of ``rows`` from 0.0 as ``np.bincount`` adds them."""
+    n = out.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    for j in range(rows.shape[0]):
+        out[rows[j]] += e_over_h[j] * scale[cells[j]] if has_scale else e_over_h[j]
+    for i in range(n):
+        out[i] = (fkn * area[i]) * (out[i] / count[i])
+
+
+@njit(cache=True)
+def _rows_equal(x, nodes, xs):
+    """x[nodes] == xs, every entry (NaN unequal), without gathering x[nodes]; x (n, 3), xs (k, 3)."""
+    for i in range(nodes.shape[0]):
+        a = nodes[i]
+        if not (x[a, 0] == xs[i, 0] and x[a, 1] == xs[i, 1] and x[a, 2] == xs[i, 2]):
+            return False
+    return True
 
 
 @njit(cache=True)

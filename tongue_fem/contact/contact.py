@@ -110,6 +110,7 @@ class Contact(Component):
             conservative = al_update == "off" and all(p.friction == 0 for p in self.pairs)
         self.conservative = bool(conservative)
         self.penalty = PenaltyStiffness(self.pairs, self.follow_activation)
+        self._rows_needed = [int(p.nodes.max()) + 1 for p in self.pairs]  # x must have this many rows
 
     def new_memory(self, model) -> ContactMemory:
         return ContactMemory([PairMemory(p) for p in self.pairs])
@@ -141,9 +142,16 @@ class Contact(Component):
 
     # ------------------------------------------------------------ evaluation
     def _query(self, i, x, st):
-        xs = x[self.pairs[i].nodes]
-        if st.cache_x is not None and st.cache_x.shape == xs.shape and _equal(st.cache_x, xs):
-            return xs, st.cache_q
+        nodes = self.pairs[i].nodes
+        if st.cache_x is not None and st.cache_x.shape == (len(nodes), 3):
+            if (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
+                    and x.shape[0] >= self._rows_needed[i]):
+                same = CK._rows_equal(x, nodes, st.cache_x)  # x[nodes] == cache_x, without the copy
+            else:
+                same = _equal(st.cache_x, x[nodes])
+            if same:
+                return st.cache_x, st.cache_q
+        xs = x[nodes]
         q = self.pairs[i].target.query(xs, cache=st.search)
         st.cache_x, st.cache_q = xs, q
         return xs, q

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _kernels as CK
+
 
 class PenaltyStiffness:
     """k_i of every pair of a contact for a control (module docstring).
@@ -39,12 +41,20 @@ class PenaltyStiffness:
             return pair.stiffness
         self._prepare(model)
         d = self._stiff_data[i]
-        w = d["e_over_h"]
         scale = control.element_scale if (control is not None and self.follow_activation) else None
-        if scale is not None and len(scale):
-            w = w * np.asarray(scale)[d["cells"]]
-        mean = np.bincount(d["rows"], w, minlength=pair.n_nodes) / d["count"]
-        return pair.fkn * d["area"] * mean
+        has_scale = scale is not None and len(scale) > 0
+        if has_scale:
+            if not (isinstance(scale, np.ndarray) and scale.dtype == np.float64 and scale.flags.c_contiguous):
+                scale = np.ascontiguousarray(scale, dtype=np.float64)
+            if len(scale) <= d["max_cell"]:
+                raise IndexError(f"contact pair {pair.name!r}: control.element_scale has {len(scale)} cells, "
+                                 f"the pair's elements reach cell {d['max_cell']}")
+        else:
+            scale = d["e_over_h"]  # not read
+        # the kernel of fkn * area * (bincount(rows, e_over_h * scale[cells]) / count)
+        k = np.empty(pair.n_nodes)
+        CK._penalty(d["rows"], d["cells"], d["e_over_h"], d["count"], d["area"], pair.fkn, scale, has_scale, k)
+        return k
 
     def _prepare(self, model):
         if self._stiff_model is model and self._stiff_data is not None:
@@ -87,8 +97,11 @@ class PenaltyStiffness:
             area = area_all[nodes] if area_all is not None else np.zeros(len(nodes))
             fallback = np.bincount(rows, vol_over_h, minlength=len(nodes)) / cnt / 4.0
             area = np.where(area > 0, area, fallback)
-            data.append({"rows": rows, "cells": np.concatenate(cells), "e_over_h": np.concatenate(e_over_h),
-                         "count": cnt, "area": area})
+            cells = np.ascontiguousarray(np.concatenate(cells), dtype=np.int64)
+            data.append({"rows": np.ascontiguousarray(rows, dtype=np.int64), "cells": cells,
+                         "e_over_h": np.ascontiguousarray(np.concatenate(e_over_h), dtype=np.float64),
+                         "count": cnt, "area": np.ascontiguousarray(area, dtype=np.float64),
+                         "max_cell": int(cells.max())})
         self._stiff_data = data
         self._stiff_model = model
 

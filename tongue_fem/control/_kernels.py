@@ -1,4 +1,5 @@
-"""Numba kernel of the lambda controller's update (private; wrapper ``LambdaController.update``).
+"""Numba kernels of the muscle controllers (private): the lambda controller's update (wrapper
+``LambdaController.update``) and the commands' values at a time (``MuscleController.command_values``).
 
 One pass does what the NumPy code of :meth:`LambdaController.update` does for a delayed reflex
 with the central-difference delayed rate (``rate_window`` None): read the delay buffer at t - D
@@ -15,6 +16,32 @@ import numpy as np
 from numba import njit
 
 from .fibers import _fiber_rates
+
+
+@njit(cache=True)
+def _command_values(times, values, start, t, out):
+    """out[c] = command c at time t [s] for piecewise-linear commands with knots times, values
+    [start[c]:start[c + 1]] (a constant: one knot), the operations of ``Schedule.__call__``: the
+    first value up to the first knot, the last from the last one, else y0 + (y1 - y0) (t - t0) /
+    (t1 - t0) on the knot interval t0 <= t < t1 found as ``np.searchsorted(times, t, "right")``
+    finds it (t not NaN)."""
+    for c in range(out.shape[0]):
+        lo, hi = start[c], start[c + 1]
+        if t <= times[lo]:
+            out[c] = values[lo]
+        elif t >= times[hi - 1]:
+            out[c] = values[hi - 1]
+        else:
+            a, b = lo, hi  # the first knot after t: times[a - 1] <= t < times[a]
+            while a < b:
+                mid = (a + b) >> 1
+                if times[mid] <= t:
+                    a = mid + 1
+                else:
+                    b = mid
+            t0, t1 = times[a - 1], times[a]
+            y0, y1 = values[a - 1], values[a]
+            out[c] = y0 + (y1 - y0) * (t - t0) / (t1 - t0)
 
 
 @njit(cache=True, inline="always")

@@ -16,7 +16,28 @@ import numpy as np
 from ..anatomy.muscle_names import per_muscle
 from ..materials.activation import incompressible_young_modulus, max_stiffening_factor, stiffening_factor
 from ..protocols import ControllerBase
+from ._kernels import _command_values
 from .schedule import Schedule, evaluate
+
+
+def _command_table(commands) -> tuple | None:
+    """The knots of every command for :func:`~tongue_fem.control._kernels._command_values`:
+    (times, values (sum of knots,) float64, start (n + 1,) int64), a constant as one knot; None
+    when a command is neither a number nor a :class:`Schedule` (it is then called)."""
+    times, values, start = [], [], [0]
+    for c in commands:
+        if type(c) is Schedule:
+            t, v = c.times, c.values
+        elif isinstance(c, float):
+            t, v = np.zeros(1), np.full(1, c)
+        else:
+            return None
+        times.append(np.asarray(t, np.float64))
+        values.append(np.asarray(v, np.float64))
+        start.append(start[-1] + len(t))
+    if not times:
+        return None
+    return np.concatenate(times), np.concatenate(values), np.asarray(start, np.int64)
 
 
 @dataclass
@@ -71,6 +92,7 @@ class MuscleController(ControllerBase):
             self._pair_muscle = np.zeros(0, np.int64)
         self._constant_commands = all(not callable(c) for c in self.commands)
         self._const_values = np.array([evaluate(c, 0.0) for c in self.commands]) if self._constant_commands else None
+        self._table = _command_table(self.commands)
         self.record_interval = float(record_interval)
 
     def per_muscle(self, table, default) -> list:
@@ -92,6 +114,11 @@ class MuscleController(ControllerBase):
         """Per-muscle command at time t (n_muscles,)."""
         if self._constant_commands:
             return self._const_values.copy()
+        t = float(t)
+        if self._table is not None and t == t:  # one kernel for every command (not for NaN)
+            out = np.empty(self.n_muscles)
+            _command_values(*self._table, t, out)
+            return out
         return np.array([evaluate(c, t) for c in self.commands])
 
     # ------------------------------------------------------------ outputs
