@@ -2,10 +2,13 @@
 
 Every direction is an exact Newton direction: the Jacobian at the iterate is assembled (sparse part
 and the rank-one activation terms) and either factorised there (a sparse Cholesky of the sparse
-part's symmetric part, refined on it, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of a nearby state is kept (``reuse``), solved by
-GMRES preconditioned with it (:mod:`.krylov`) to a relative accuracy that follows the residual
-(1e-2 |R|/scale, within [1e-11, 1e-3]); GMRES failing within ``krylov_iterations`` refactorises.
-A factorisation costs 5 to 50 back-substitutions (the fibers' k g g^T blocks fill it), so the
+part's symmetric part, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
+a nearby state is kept (``reuse``), preconditioned with it; either way solved by GMRES
+(:mod:`.krylov`) to a relative accuracy that follows the residual (1e-2 |R|/scale, within [1e-11,
+1e-3]); GMRES failing within ``krylov_iterations``, or its last solve taking more than
+``refactor_after`` iterations, refactorises.
+A factorisation costs as much as ~70 preconditioned GMRES iterations on the ICP tongue (~33 ms, its
+Woodbury columns included, against ~0.46 ms; the fibers' k g g^T blocks fill it), so the
 convergence stays quadratic at a fraction of full Newton's cost. The step gets a backtracking line
 search on |R|_w (Armijo, 1e-4; halving, 10 trials). Converged when |R|_w <= tolerance x
 scale, or below the round-off floor, or when the iterate stops moving (largest increment below
@@ -35,6 +38,11 @@ class EquilibriumSettings:
     reuse : keep a factorisation as the preconditioner of GMRES on the exact Jacobian (across
         iterations, continuation increments, contact rounds and warm-started solves), refactorising
         when GMRES needs more than ``krylov_iterations``; False: factorise at every iteration
+    refactor_after : refactorise at the next direction when the last GMRES solve with the kept
+        factorisation took more than this many iterations (0: only when GMRES fails): the count
+        grows as the iterate moves away from the factorised state, and a new factorisation brings
+        it back to one or two (the 16 paper scenes on both tongues: 46 -> 96 factorisations,
+        6,161 -> 2,885 GMRES iterations, 12 to 24 % less CPU time; scripts/compare_static.py)
     coupled : use the exact activation coupling (Woodbury); False: a fixed point on the
         activation (the coupling left out of the Jacobian, linear convergence)
     continuation_steps : load increments of a start from rest (gravity and commands together);
@@ -55,6 +63,7 @@ class EquilibriumSettings:
     max_iterations: int = 40
     reuse: bool = True
     krylov_iterations: int = 25
+    refactor_after: int = 8
     coupled: bool = True
     continuation_steps: int = 4
     max_cuts: int = 8
@@ -84,10 +93,14 @@ class SolveLog:
 
 class Linearisation:
     """A factorised Jacobian kept between Newton iterations and solves: ``solver`` (CoupledSolver),
-    ``k`` (how many coupled muscles it holds)."""
+    ``k`` (how many coupled muscles it holds), ``last_krylov`` (the iterations of the last GMRES
+    solve it preconditioned; 0 when new)."""
+
+    last_krylov = 0  # (the default of one pickled before it counted them)
 
     def __init__(self, solver, k: int):
         self.solver, self.k = solver, k
+        self.last_krylov = 0
 
 
 def exact_direction(problem, state, ev, settings: EquilibriumSettings, lin: Linearisation | None,
@@ -95,25 +108,36 @@ def exact_direction(problem, state, ev, settings: EquilibriumSettings, lin: Line
     """Solve J dq = -R (or J^T psi = rhs with ``transpose``) with the exact Jacobian J at ``state``.
 
     With a kept factorisation ``lin`` (``settings.reuse``) it preconditions GMRES on the exact J
-    (:mod:`.krylov`) to the relative residual ``rtol``; without one, or when GMRES does not converge
-    in ``settings.krylov_iterations``, J is factorised at ``state``. Returns (solution, the
-    Linearisation now kept, whether it was factorised here).
+    (:mod:`.krylov`) to the relative residual ``rtol``; without one, when its last GMRES solve took
+    more than ``settings.refactor_after`` iterations, or when GMRES does not converge in
+    ``settings.krylov_iterations``, J is factorised at ``state``. A direction (not a transposed
+    solve) with the new factorisation is GMRES preconditioned by it too (one or two iterations:
+    it is S + U W^T, S the symmetric part of J's sparse part), which spares the refined Woodbury
+    columns of the exact solve; the exact solve where that GMRES does not converge. Returns
+    (solution, the Linearisation now kept, whether it was factorised here).
     """
     Kq, U, W = problem.jacobian_parts(state, ev, settings.coupled)
     b = -ev.R if rhs is None else np.asarray(rhs, float)
-    if lin is not None and settings.reuse:
-        if transpose:
-            KqT = Kq.T.tocsr()
-            x, ok, nk, rel = gmres(lambda v: KqT @ v + W @ (U.T @ v), b, lin.solver.precondition_transpose, rtol,
-                                   settings.krylov_iterations)
-        else:
-            x, ok, nk, rel = gmres(lambda v: Kq @ v + U @ (W.T @ v), b, lin.solver.precondition, rtol,
-                                   settings.krylov_iterations)
+    if transpose:
+        KqT = Kq.T.tocsr()
+        apply_J = lambda v: KqT @ v + W @ (U.T @ v)  # noqa: E731
+    else:
+        apply_J = lambda v: Kq @ v + U @ (W.T @ v)  # noqa: E731
+    stale = lin is not None and 0 < settings.refactor_after < lin.last_krylov
+    if lin is not None and settings.reuse and not stale:
+        M = lin.solver.precondition_transpose if transpose else lin.solver.precondition
+        x, ok, nk, rel = gmres(apply_J, b, M, rtol, settings.krylov_iterations)
         log.krylov += nk
+        lin.last_krylov = nk
         if ok and np.all(np.isfinite(x)):
             return x, lin, False
     lin = Linearisation(CoupledSolver(Kq, U, W, problem.dofs.groups), U.shape[1])
     log.factorizations += 1
+    if not transpose:
+        x, ok, nk, rel = gmres(apply_J, b, lin.solver.precondition, rtol, settings.krylov_iterations)
+        log.krylov += nk
+        if ok and np.all(np.isfinite(x)):
+            return x, lin, True
     x = lin.solver.solve_transpose(b) if transpose else lin.solver.solve(b)
     return x, lin, True
 

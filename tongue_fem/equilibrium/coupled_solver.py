@@ -20,9 +20,12 @@ node blocks, ``groups``; cholespy on request: :mod:`~tongue_fem.integrators.fact
 on the ICP tongue a solve takes 0.6-0.8 ms against SuperLU's 2.3 ms, the numeric factorisation
 ~22 ms, one core) when K is symmetric to ``ASYMMETRY_LIMIT`` of its largest entry;
 K^-1 b is then S^-1 b refined on K (x <- x + S^-1 (b - K x)) to ``REFINE_RTOL``, exact as the LU
-solve is (K symmetric: no refinement). GMRES's preconditioner (:meth:`precondition`) takes the
-unrefined S^-1 (a fixed linear map near J^-1 is all it needs). Where S is not positive definite or
-K too far from symmetric, or where the refinement does not contract, SuperLU factorises K.
+solve is (K symmetric: no refinement). GMRES's preconditioner (:meth:`precondition`) is the exact
+inverse of the nearby S + U W^T: the Woodbury identity with S^-1 unrefined, Z_S = S^-1 U (a fixed
+linear map near J^-1 is all it needs; one multi-right-hand-side solve where the refined Z = K^-1 U
+of :meth:`solve` takes one per refinement step, ~5 on the ICP tongue). Where S is not positive
+definite or K too far from symmetric, or where the refinement does not contract, SuperLU
+factorises K.
 """
 from __future__ import annotations
 
@@ -60,6 +63,8 @@ class CoupledSolver:
         self._setup()
         self._fwd = None  # (Z, C) of J^-1
         self._adj = None  # (Z', C') of J^-T
+        self._pfwd = None  # (Z_S, C_S) of the preconditioner (S + U W^T)^-1
+        self._padj = None  # (Z'_S, C'_S) of its transpose (S + W U^T)^-1
 
     def _setup(self) -> None:
         """Factorise K: the Cholesky of its symmetric part where it fits, else SuperLU (module docstring)."""
@@ -127,14 +132,18 @@ class CoupledSolver:
         return self._lu.solve(np.ascontiguousarray(b), trans=trans)
 
     def precondition(self, b: np.ndarray) -> np.ndarray:
-        """A fixed linear map near (K + U W^T)^-1 for GMRES: :meth:`solve` with the Cholesky of S
-        unrefined (module docstring); the exact solve where K is factorised by SuperLU."""
+        """A fixed linear map near (K + U W^T)^-1 for GMRES: (S + U W^T)^-1 b by the Cholesky of S
+        unrefined and the Woodbury identity (module docstring); the exact solve where K is symmetric
+        or factorised by SuperLU."""
         if self._chol is None or self._asym <= EXACT_SYMMETRY:
             return self.solve(b)
         y = self._s_solve(b)
         if self.k == 0:
             return y
-        Z, C = self._forward()
+        if getattr(self, "_pfwd", None) is None:  # (a solver pickled before it kept them: made here)
+            Z = self._s_solve(self.U)
+            self._pfwd = (Z, np.eye(self.k) + self.W.T @ Z)
+        Z, C = self._pfwd
         return y - Z @ np.linalg.solve(C, self.W.T @ y)
 
     def precondition_transpose(self, b: np.ndarray) -> np.ndarray:
@@ -144,7 +153,10 @@ class CoupledSolver:
         y = self._s_solve(b)
         if self.k == 0:
             return y
-        Z, C = self._adjoint()
+        if getattr(self, "_padj", None) is None:
+            Z = self._s_solve(self.W)  # S symmetric: S^-T = S^-1
+            self._padj = (Z, np.eye(self.k) + self.U.T @ Z)
+        Z, C = self._padj
         return y - Z @ np.linalg.solve(C, self.U.T @ y)
 
     def _forward(self):
