@@ -8,7 +8,8 @@ Targets (written before the runs, from issue 16):
   (measured over ``--paper-duration`` simulated seconds and scaled);
 * static equilibrium of a paper scene <= 1 s (a hook: :func:`static_seconds` times the ``static``
   integrator's equilibrium of the scene, or ``tongue_fem.equilibrium.solve`` where that package
-  exists).
+  exists): the first solve of a new process is the verdict's figure; the same solve again in that
+  process (no kernel loads from numba's cache, the sparse analyses kept) has a row beside it.
 
 Each figure comes from a child process (``--child PHASE``) that builds the model, warms the numba
 kernels up and times the loop (wall and process CPU seconds) with per-part timers; the whole
@@ -124,7 +125,9 @@ def child_loop(quality: str, duration: float) -> dict:
 def static_seconds(quality: str = "paper") -> dict:
     """Seconds of the scene's static equilibrium from rest (gravity, hyoid, contact, the lambda model
     at steady state with the scene's final commands: ``tongue_fem.equilibrium.solve_equilibrium``,
-    issue 14); a checkout without it: its Static integrator's load stepping. CPU beside wall."""
+    issue 14); a checkout without it: its Static integrator's load stepping. CPU beside wall. The
+    figure is the first solve of a new process (the target's); ``static_again_s`` the same solve
+    once more in that process."""
     from tongue_fem.build import build_model
 
     b = build_model(tree_scene(), overrides(quality) + ['time.integrator="static"'])
@@ -133,15 +136,23 @@ def static_seconds(quality: str = "paper") -> dict:
         from tongue_fem.equilibrium import solve_equilibrium
     except ImportError:
         solve_equilibrium = None
-    state = m.initial_state()
-    t0, c0 = time.perf_counter(), time.process_time()
-    if solve_equilibrium is not None:
-        res = solve_equilibrium(m, state)
-        how = f"tongue_fem.equilibrium.solve_equilibrium (converged {res.converged})"
-    else:
-        b.integrator.solve(m, state, m.passive_control())
-        how = "integrators.implicit.Static.solve (load stepping)"
-    return {"static_s": time.perf_counter() - t0, "static_cpu_s": time.process_time() - c0, "solver": how}
+    def solve():
+        state = m.initial_state()
+        t0, c0 = time.perf_counter(), time.process_time()
+        if solve_equilibrium is not None:
+            res = solve_equilibrium(m, state)
+            how = f"tongue_fem.equilibrium.solve_equilibrium (converged {res.converged})"
+        else:
+            b.integrator.solve(m, state, m.passive_control())
+            how = "integrators.implicit.Static.solve (load stepping)"
+        return time.perf_counter() - t0, time.process_time() - c0, how
+
+    first, first_cpu, how = solve()
+    # the same solve again in this process: without the first call's loads of compiled kernels from
+    # numba's cache and the sparse analyses (what a session's later solves, e.g. an inverse loop's, cost)
+    again, again_cpu, _ = solve() if solve_equilibrium is not None else (None, None, None)
+    return {"static_s": first, "static_cpu_s": first_cpu, "static_again_s": again, "static_again_cpu_s": again_cpu,
+            "solver": how}
 
 
 def child_process() -> dict:
@@ -293,25 +304,29 @@ def main(argv=None) -> int:
               "process": TARGETS["preview_process_s"], "static": TARGETS["static_s"]}
     what = {"preview": "preview step loop [s per simulated s]", "paper": "paper step loop [s per simulated s]",
             "process": "tongue-sim run, preview 1 s [s wall]", "static": "static equilibrium [s]"}
-    table = []
+    figures = []  # (phase, key, CPU key, what): the static phase gives its second solve a row too
     for phase in a.phases:
+        figures.append((phase, key[phase], cpu_key[phase], what[phase]))
+        if phase == "static":
+            figures.append((phase, "static_again_s", "static_again_cpu_s", "static equilibrium, again in-process [s]"))
+    table = []
+    for phase, k, ck, label_of in figures:
         for threads in a.threads:
-            row = {"figure": what[phase], "threads": threads, "target": target[phase]}
+            row = {"figure": label_of, "threads": threads, "target": target[phase]}
             for label, _ in trees:
-                ok = [r for r in runs[(phase, threads, label)] if key[phase] in r]
+                ok = [r for r in runs[(phase, threads, label)] if r.get(k) is not None]
                 if ok:
-                    best = min(ok, key=lambda r: r[key[phase]])
-                    row[label] = best[key[phase]]
+                    best = min(ok, key=lambda r: r[k])
+                    row[label] = best[k]
                     # the CPU figure: its own minimum over the repeats (on a loaded machine the wall
                     # clock includes the time other processes held the core)
-                    ck = cpu_key[phase]
                     cpus = [r[ck] for r in ok if r.get(ck) is not None]
                     row[f"{label}_cpu"] = min(cpus) if cpus else None
                     row[f"{label}_run"] = best
                     row[f"{label}_load"] = best["load_average"]
                     # every repeat and their median: on a noisy machine the minimum of one side can
                     # fall in a quiet minute the other side never saw
-                    row[f"{label}_all"] = [r[key[phase]] for r in ok]
+                    row[f"{label}_all"] = [r[k] for r in ok]
                     row[f"{label}_median"] = float(statistics.median(row[f"{label}_all"]))
             if "after" in row:
                 row["meets_target"] = bool(row["after"] <= target[phase])

@@ -189,6 +189,53 @@ def test_cholesky_solves_of_a_nearly_symmetric_matrix_are_exact():
         assert np.array_equal(again.solve(b), solver.solve(b))
 
 
+def test_the_preconditioner_is_the_exact_inverse_of_the_symmetric_part_plus_the_coupling():
+    """CoupledSolver.precondition(b) = (S + U W^T)^-1 b and precondition_transpose(b) =
+    (S + W U^T)^-1 b, S = (K + K^T) / 2 (the Woodbury identity with S^-1 unrefined), for a K
+    unsymmetric enough that this differs from the exact J^-1 b."""
+    import scipy.sparse as sp
+
+    from tongue_fem.equilibrium import coupled_solver as cs
+
+    if not cs.HAVE_CHOLESKY:
+        pytest.skip("the preconditioner is the exact solve without a Cholesky backend")
+    rng = np.random.default_rng(6)
+    n, k = 60, 3
+    G = sp.random(n, n, density=0.08, random_state=rng)
+    S0 = (G @ G.T + sp.eye(n) * 2.0).tocsc()
+    N = sp.random(n, n, density=0.05, random_state=rng).tocsc()
+    K = (S0 + 1e-5 * np.abs(S0).max() * N).tocsc()
+    U, W = 0.1 * rng.standard_normal((n, k)), 0.1 * rng.standard_normal((n, k))
+    b = rng.standard_normal(n)
+    solver = cs.CoupledSolver(K, U, W)
+    assert solver._chol is not None and solver._asym > cs.EXACT_SYMMETRY
+    S = 0.5 * (K + K.T).toarray()
+    np.testing.assert_allclose(solver.precondition(b), np.linalg.solve(S + U @ W.T, b), rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(solver.precondition_transpose(b), np.linalg.solve(S + W @ U.T, b), rtol=1e-11,
+                               atol=1e-14)
+    exact = np.linalg.solve(K.toarray() + U @ W.T, b)
+    assert np.max(np.abs(solver.precondition(b) - exact)) > 1e-9 * np.max(np.abs(exact))  # a different map
+
+
+def test_a_kept_factorisation_is_replaced_after_a_long_gmres_solve():
+    """refactor_after: the static solve of a paper scene refactorises when a GMRES solve with the
+    kept factorisation took more than that many iterations (0: only when GMRES fails), and lands
+    on the same equilibrium (within 1e-9 of the sag: issue 16's criterion for a changed path)."""
+    from pathlib import Path
+
+    from tongue_fem.equilibrium import EquilibriumSettings, solve_equilibrium
+
+    b = build_model(Path(__file__).resolve().parents[1] / SCENE, ["mesh.resolution='coarse'"])
+    m = b.model
+    lazy = solve_equilibrium(m, settings=EquilibriumSettings(refactor_after=0))
+    eager = solve_equilibrium(m, settings=EquilibriumSettings(refactor_after=4))
+    assert lazy.converged and eager.converged
+    assert eager.log.factorizations > lazy.log.factorizations
+    assert eager.log.krylov < lazy.log.krylov
+    sag = np.max(np.linalg.norm(lazy.state.x - m.X, axis=1))
+    assert np.max(np.linalg.norm(eager.state.x - lazy.state.x, axis=1)) <= 1e-9 * sag
+
+
 def test_without_the_cholesky_wheel_superlu_solves(setup, monkeypatch):
     """Without cholespy the solver factorises K by SuperLU, with the same solves."""
     from tongue_fem.equilibrium import coupled_solver as cs
