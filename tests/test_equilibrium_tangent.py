@@ -150,6 +150,7 @@ def test_kept_pattern_stiffness_equals_the_sparse_sums(setup):
     """K_q on the kept pattern (NewtonMatrix) is SciPy's sums and triple product up to round-off,
     at a second state too (the pattern reused, the fibers' stiff set changed)."""
     m, P, s, cmd = setup
+    patterns, stiff = [], []
     for scale in (1.0, 0.5):
         st = s.copy()
         st.x[:] = m.X + scale * (s.x - m.X)
@@ -157,7 +158,41 @@ def test_kept_pattern_stiffness_equals_the_sparse_sums(setup):
         A, B = P.stiffness(st, ev), P.stiffness_by_sums(st, ev)
         big = np.abs(B.data).max()
         assert np.abs((A - B).toarray()).max() <= 1e-12 * big
+        patterns.append((A.indptr.copy(), A.indices.copy()))
+        stiff.append(ev.fibers.k > 0)
     assert P._matrix.rebuilds == 1
+    # the zeros are kept: one pattern for both states, although their stiff fibers differ
+    assert not np.array_equal(stiff[0], stiff[1])
+    assert np.array_equal(patterns[0][0], patterns[1][0]) and np.array_equal(patterns[0][1], patterns[1][1])
+
+
+def test_asymmetry_and_symmetric_part_are_scipys_on_the_kept_pattern():
+    """coupled_solver._asymmetry_and_symmetric_part: the asymmetry max|K - K^T| / max|K| and the
+    values of SciPy's (K + K^T) / 2, kept on K's pattern (stored zeros too) where it is symmetric;
+    SciPy's own sums where it is not; NaN asymmetry with a NaN entry."""
+    import scipy.sparse as sp
+
+    from tongue_fem.equilibrium.coupled_solver import _asymmetry_and_symmetric_part
+
+    rng = np.random.default_rng(8)
+    n = 40
+    G = sp.random(n, n, density=0.1, random_state=rng)
+    pattern = ((G + G.T) != 0).astype(float) + sp.eye(n)
+    K = sp.csc_matrix(pattern.multiply(rng.standard_normal((n, n))))
+    K.data[::7] = 0.0  # stored zeros, as a kept-pattern Jacobian has
+    K.sort_indices()
+    asym, S = _asymmetry_and_symmetric_part(K)
+    D = (K - K.T).tocsc()
+    assert asym == np.abs(D.data).max() / np.abs(K.data).max()
+    ref = ((K + K.T) * 0.5).tocsc()
+    np.testing.assert_array_equal(S.toarray(), ref.toarray())
+    assert np.array_equal(S.indptr, K.indptr) and np.array_equal(S.indices, K.indices)  # zeros kept
+    one_sided = sp.csc_matrix(sp.triu(K) + sp.eye(n))  # not structurally symmetric: SciPy's sums
+    asym2, S2 = _asymmetry_and_symmetric_part(one_sided)
+    assert asym2 == np.abs((one_sided - one_sided.T).data).max() / np.abs(one_sided.data).max()
+    np.testing.assert_array_equal(S2.toarray(), ((one_sided + one_sided.T) * 0.5).toarray())
+    K.data[3] = np.nan
+    assert np.isnan(_asymmetry_and_symmetric_part(K)[0])
 
 
 def test_cholesky_solves_of_a_nearly_symmetric_matrix_are_exact():

@@ -30,16 +30,40 @@ factorises K.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SimulationError
 from ..cholesky import NotPositiveDefinite
+from ..integrators._pattern_kernels import _symmetric_part
 from ..integrators.factorisation import HAVE_CHOLESKY, _Cholesky
 
 ASYMMETRY_LIMIT = 1e-4  # |K - K^T|_max / |K|_max below which the Cholesky of S is used
 EXACT_SYMMETRY = 1e-14  # below this K is taken as symmetric (no refinement)
 REFINE_RTOL = 1e-13  # |b - K x| / |b| of a refined solve
 REFINE_STEPS = 12
+
+
+def _asymmetry_and_symmetric_part(K) -> tuple:
+    """(max |K - K^T| / max |K| (NaN with a NaN entry), (K + K^T) / 2 CSC) of a CSC matrix K.
+
+    Where K's pattern is symmetric (a kept-pattern Jacobian), one kernel pass keeps S on K's own
+    pattern, stored zeros included (:func:`~tongue_fem.integrators.factorisation.symmetrised`'s
+    kernel: the values of SciPy's sums), so every S of one pattern shares one analysis; otherwise
+    SciPy's sums, which drop exact zeros."""
+    if not K.has_sorted_indices:
+        K.sort_indices()
+    out = np.empty(len(K.data))
+    ok, dmax, amax, nan = _symmetric_part(K.indptr, K.indices, np.ascontiguousarray(K.data, dtype=np.float64), out)
+    if ok:
+        asym = np.nan if nan else (dmax / amax if (dmax > 0 and amax > 0) else 0.0)
+        S = sp.csc_matrix((out, K.indices.copy(), K.indptr.copy()), shape=K.shape)
+        S.has_sorted_indices = True
+        return asym, S
+    big = float(np.max(np.abs(K.data))) if K.nnz else 0.0
+    D = (K - K.T).tocsc()
+    asym = float(np.max(np.abs(D.data))) / big if (D.nnz and big > 0) else 0.0
+    return asym, ((K + K.T) * 0.5).tocsc()
 
 
 class CoupledSolver:
@@ -73,12 +97,10 @@ class CoupledSolver:
             return
         K = self._K
         if HAVE_CHOLESKY and not self._lu_only:
-            big = float(np.max(np.abs(K.data))) if K.nnz else 0.0
-            D = (K - K.T).tocsc()
-            asym = float(np.max(np.abs(D.data))) / big if (D.nnz and big > 0) else 0.0
+            asym, S = _asymmetry_and_symmetric_part(K)
             if asym <= ASYMMETRY_LIMIT:
                 try:
-                    self._chol = _Cholesky(K if asym == 0.0 else ((K + K.T) * 0.5).tocsc(), self.groups)
+                    self._chol = _Cholesky(K if asym == 0.0 else S, self.groups)
                     self._asym = asym
                     return
                 except NotPositiveDefinite:  # SuperLU

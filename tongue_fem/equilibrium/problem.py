@@ -177,14 +177,17 @@ class EquilibriumProblem:
     def stiffness(self, state, ev: SteadyEvaluation):
         """The sparse part K_q (n_gen, n_gen) CSC of the Jacobian at ``state`` (module docstring),
         assembled on a kept pattern (:class:`~tongue_fem.integrators.newton_matrix.NewtonMatrix`:
-        the values of :meth:`stiffness_by_sums` up to the summation order's round-off)."""
+        the values of :meth:`stiffness_by_sums` up to the summation order's round-off), its zeros
+        kept: the entries of every fiber pair are reserved, so every Jacobian of the model has one
+        pattern and its factorisations share one analysis (on the ICP tongue five patterns per
+        Figure 5 solve before, as fibers and contact nodes switch on, at ~18 ms an analysis)."""
         model = self.model
         rows, cols, vals = self._triplets(state, ev)
         cat = (lambda z, t: np.concatenate(z).astype(t) if z else np.zeros(0, t))  # noqa: E731
         blocks = [b.tangent(state.x, ev.control.element_scale[b.offset:b.offset + b.n_elements]) for b in model.blocks]
         a = self._matrix.nodal_values(blocks, cat(rows, np.int64), cat(cols, np.int64), cat(vals, np.float64),
                                       0.0, 0.0, 1.0)
-        return self._matrix.restrict(a, state, -ev.f)
+        return self._matrix.restrict(a, state, -ev.f, keep_zeros=True)
 
     def stiffness_by_sums(self, state, ev: SteadyEvaluation):
         """K_q by SciPy's sparse sums and the triple product T^T K T (the reference of :meth:`stiffness`)."""

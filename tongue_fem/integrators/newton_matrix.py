@@ -160,8 +160,9 @@ class NewtonMatrix:
         a = self.nodal_values(block_mats, cat(rows, np.int64), cat(cols, np.int64), cat(vals, np.float64), cm, cc, ck)
         return self.restrict(a, state, nodal)
 
-    def restrict(self, a: np.ndarray, state, nodal: np.ndarray) -> sp.csc_matrix:
-        """T^T A T + the rigid geometric block for A's values ``a`` on P (a CSC matrix)."""
+    def restrict(self, a: np.ndarray, state, nodal: np.ndarray, keep_zeros: bool = False) -> sp.csc_matrix:
+        """T^T A T + the rigid geometric block for A's values ``a`` on P (a CSC matrix); with
+        ``keep_zeros`` its exact zeros stay as stored entries (every matrix of P the same pattern)."""
         d = self.dofs
         vals = [a[self._src_ff]]
         if self._nrg:
@@ -186,5 +187,6 @@ class NewtonMatrix:
         # the pattern (and makes the fill-reducing ordering) the rebuilt matrix gives it
         J.data, J.indices, J.indptr = data, self._jidx.copy(), self._jptr.copy()
         J.has_sorted_indices = True
-        J.eliminate_zeros()
+        if not keep_zeros:
+            J.eliminate_zeros()
         return J
