@@ -1,6 +1,6 @@
 """The vectorised dot of the supernodal solves (tongue_fem.cholesky._simd.dot8) keeps its fixed
-sum order to the bit: against a plain-Python reference of the order, at every length and memory
-offset, and inside the compiled solves against the solves run as Python with the reference."""
+sum order to the bit: against a NumPy expression of the order, at every length and memory offset,
+and inside the compiled solves against the solves run as Python with that reference."""
 from __future__ import annotations
 
 import types
@@ -17,20 +17,18 @@ from tongue_fem.cholesky.factor import SupernodalCholesky
 
 
 def _reference_dot8(a, b):
-    """The order of dot8 in plain Python: eight partial sums over i mod 8, combined as a tree,
-    plus the sequential tail."""
+    """The order of dot8 by NumPy, not as dot8's own loop: the products in rows of eight, summed
+    row after row down each column (NumPy reduces over a C array's first axis in order, no
+    pairwise split: the eight partial sums over i mod 8), combined as a tree, plus the sequential
+    tail."""
     n = len(a)
-    s = [0.0] * 8
-    i = 0
-    while i + 8 <= n:
-        for lane in range(8):
-            s[lane] += float(a[i + lane]) * float(b[i + lane])
-        i += 8
+    m = n // 8
+    p = np.asarray(a[:8 * m], float) * np.asarray(b[:8 * m], float)
+    s = p.reshape(m, 8).sum(axis=0) if m else np.zeros(8)
     r = 0.0
-    while i < n:
-        r += float(a[i]) * float(b[i])
-        i += 1
-    return (((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]))) + r
+    for x, y in zip(a[8 * m:n], b[8 * m:n]):
+        r += float(x) * float(y)
+    return float((((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]))) + r)
 
 
 @njit(cache=True)

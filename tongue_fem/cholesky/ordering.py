@@ -15,8 +15,8 @@ The methods: ``auto`` takes the candidate with the fewest nonzeros of the quotie
 Cholesky factor (its column counts by the elimination tree: ~0.6 ms on the ICP tongue's 823
 vertices), MMD on a tie and wherever pymetis is not installed; ``mmd`` or ``nd`` take that family
 alone. On the ICP tongue nested dissection cuts the factor from 513,453 to ~429,000 nonzeros
-(-16 %): its solves read 16 % fewer bytes (they are bound by memory traffic: ~400 -> ~340 us) and its
-numeric factorisation takes ~14 -> ~10 ms. The five METIS calls cost ~20 ms per new pattern, so
+(-16 %): its solves read and multiply 16 % fewer entries (~400 -> ~340 us, measured before the
+vector dot of :mod:`._simd`) and its numeric factorisation takes ~14 -> ~10 ms. The five METIS calls cost ~20 ms per new pattern, so
 ``auto`` pays where a factor serves many solves: the explicit integrator's damping operator, solved
 at every step, asks for it; the implicit integrators' and the equilibrium's factors (tens to
 hundreds of solves each, their analysis in the run's time) keep ``mmd`` (measured with ``auto``: a 1 s preview run's three

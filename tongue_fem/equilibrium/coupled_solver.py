@@ -30,13 +30,11 @@ factorises K.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SimulationError
 from ..cholesky import NotPositiveDefinite
-from ..integrators._pattern_kernels import _symmetric_part
-from ..integrators.factorisation import HAVE_CHOLESKY, _Cholesky
+from ..integrators.factorisation import HAVE_CHOLESKY, _Cholesky, symmetric_part_on_pattern
 
 ASYMMETRY_LIMIT = 1e-4  # |K - K^T|_max / |K|_max below which the Cholesky of S is used
 EXACT_SYMMETRY = 1e-14  # below this K is taken as symmetric (no refinement)
@@ -47,19 +45,14 @@ REFINE_STEPS = 12
 def _asymmetry_and_symmetric_part(K) -> tuple:
     """(max |K - K^T| / max |K| (NaN with a NaN entry), (K + K^T) / 2 CSC) of a CSC matrix K.
 
-    Where K's pattern is symmetric (a kept-pattern Jacobian), one kernel pass keeps S on K's own
-    pattern, stored zeros included (:func:`~tongue_fem.integrators.factorisation.symmetrised`'s
-    kernel: the values of SciPy's sums), so every S of one pattern shares one analysis; otherwise
-    SciPy's sums, which drop exact zeros."""
-    if not K.has_sorted_indices:
-        K.sort_indices()
-    out = np.empty(len(K.data))
-    ok, dmax, amax, nan = _symmetric_part(K.indptr, K.indices, np.ascontiguousarray(K.data, dtype=np.float64), out)
-    if ok:
-        asym = np.nan if nan else (dmax / amax if (dmax > 0 and amax > 0) else 0.0)
-        S = sp.csc_matrix((out, K.indices.copy(), K.indptr.copy()), shape=K.shape)
-        S.has_sorted_indices = True
-        return asym, S
+    Where K's pattern is symmetric (a kept-pattern Jacobian), S is kept on K's own pattern, stored
+    zeros included (:func:`~tongue_fem.integrators.factorisation.symmetric_part_on_pattern`: the
+    values of SciPy's sums), so every S of one pattern shares one analysis; otherwise SciPy's sums,
+    which drop exact zeros."""
+    on_pattern = symmetric_part_on_pattern(K)
+    if on_pattern is not None:
+        dmax, amax, nan, S = on_pattern
+        return (np.nan if nan else (dmax / amax if (dmax > 0 and amax > 0) else 0.0)), S
     big = float(np.max(np.abs(K.data))) if K.nnz else 0.0
     D = (K - K.T).tocsc()
     asym = float(np.max(np.abs(D.data))) / big if (D.nnz and big > 0) else 0.0
@@ -75,6 +68,8 @@ class CoupledSolver:
     """
 
     groups = None  # (the default of a solver pickled before it had groups)
+    _pfwd = None  # (and before it kept the preconditioner's Woodbury columns: made at first use)
+    _padj = None
 
     def __init__(self, K, U: np.ndarray | None = None, W: np.ndarray | None = None, groups=None):
         self.groups = groups
@@ -162,7 +157,7 @@ class CoupledSolver:
         y = self._s_solve(b)
         if self.k == 0:
             return y
-        if getattr(self, "_pfwd", None) is None:  # (a solver pickled before it kept them: made here)
+        if self._pfwd is None:
             Z = self._s_solve(self.U)
             self._pfwd = (Z, np.eye(self.k) + self.W.T @ Z)
         Z, C = self._pfwd
@@ -175,7 +170,7 @@ class CoupledSolver:
         y = self._s_solve(b)
         if self.k == 0:
             return y
-        if getattr(self, "_padj", None) is None:
+        if self._padj is None:
             Z = self._s_solve(self.W)  # S symmetric: S^-T = S^-1
             self._padj = (Z, np.eye(self.k) + self.U.T @ Z)
         Z, C = self._padj

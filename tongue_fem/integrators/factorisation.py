@@ -76,26 +76,39 @@ def is_symmetric(A, rtol: float = 1e-13) -> bool:
     return float(np.max(np.abs(D.data))) <= rtol * float(np.max(np.abs(A.data)))
 
 
+def symmetric_part_on_pattern(A):
+    """(max |a_ij - a_ji|, max |a_ij|, whether a NaN was seen, (A + A^T) / 2 CSC kept on A's own
+    pattern) in one kernel pass, where A is a square CSC matrix with a symmetric pattern (its
+    indices sorted in place first: the same matrix); None otherwise. S has the values of SciPy's
+    ``((A + A.T) * 0.5).tocsc()`` bit for bit, but an entry whose two values cancel stays as an
+    explicit zero, where SciPy's sum drops it (every matrix of one pattern keeps that pattern)."""
+    if not ((sp.isspmatrix_csc(A) or isinstance(A, sp.csc_array)) and A.shape[0] == A.shape[1]):
+        return None
+    if not A.has_sorted_indices:
+        A.sort_indices()
+    from ._pattern_kernels import _symmetric_part
+
+    out = np.empty(len(A.data))
+    ok, dmax, amax, nan = _symmetric_part(A.indptr, A.indices, np.ascontiguousarray(A.data, dtype=np.float64), out)
+    if not ok:
+        return None
+    S = sp.csc_matrix((out, A.indices.copy(), A.indptr.copy()), shape=A.shape)
+    S.has_sorted_indices = True
+    return dmax, amax, nan, S
+
+
 def symmetrised(A, rtol: float = 1e-13):
     """(whether A is symmetric to ``rtol`` (:func:`is_symmetric`), (A + A^T) / 2 CSC) for a square
     sparse A, in one pass of a kernel where A is CSC with sorted indices and a symmetric pattern
-    (the Newton matrices of an FE mesh): the verdict and the values of :func:`is_symmetric` and
-    SciPy's ``((A + A.T) * 0.5).tocsc()``, bit for bit, kept on A's pattern (an entry whose two
-    values cancel stays as an explicit zero, where SciPy's sum drops it: the factor sees the same
-    values). Otherwise, those two SciPy expressions. A CSC matrix's indices are sorted in place
-    first (the same matrix; the Cholesky's analysis sorts them anyway)."""
-    if (sp.isspmatrix_csc(A) or isinstance(A, sp.csc_array)) and A.shape[0] == A.shape[1]:
-        if not A.has_sorted_indices:
-            A.sort_indices()
-        from ._pattern_kernels import _symmetric_part
-
-        out = np.empty(len(A.data))
-        ok, dmax, amax, nan = _symmetric_part(A.indptr, A.indices, np.ascontiguousarray(A.data, dtype=np.float64), out)
-        if ok:
-            sym = (not nan) and (dmax == 0.0 or dmax <= rtol * amax)
-            S = sp.csc_matrix((out, A.indices.copy(), A.indptr.copy()), shape=A.shape)
-            S.has_sorted_indices = True
-            return sym, S
+    (the Newton matrices of an FE mesh; :func:`symmetric_part_on_pattern`): the verdict and the
+    values of :func:`is_symmetric` and SciPy's ``((A + A.T) * 0.5).tocsc()``, bit for bit, kept on
+    A's pattern (an entry whose two values cancel stays as an explicit zero, where SciPy's sum drops
+    it: the factor sees the same values). Otherwise, those two SciPy expressions. A CSC matrix's
+    indices are sorted in place first (the same matrix; the Cholesky's analysis sorts them anyway)."""
+    on_pattern = symmetric_part_on_pattern(A)
+    if on_pattern is not None:
+        dmax, amax, nan, S = on_pattern
+        return (not nan) and (dmax == 0.0 or dmax <= rtol * amax), S
     return is_symmetric(A, rtol), ((A + A.T) * 0.5).tocsc()
 
 
