@@ -92,6 +92,20 @@ def _axis0_weighted_difference(w, x, X, out):
             out[k] += w[i] * (x[i, k] - X[i, k])
 
 
+@njit(cache=True, error_model="numpy")
+def _max_ratio(a, b):
+    """np.max(a / b) for a, b (n,) (the same number: NaN when any ratio is NaN, -inf for n = 0;
+    ``np.max`` raises for n = 0 instead)."""
+    best = -np.inf
+    for i in range(a.shape[0]):
+        r = a[i] / b[i]
+        if r != r:
+            return r
+        if r > best:
+            best = r
+    return best
+
+
 @njit(cache=True)
 def _max_distance(x, X):
     """max_i |x_i - X_i| for x, X (n, 3) (-inf for n = 0): ``np.linalg.norm(x - X, axis=1).max()``'s

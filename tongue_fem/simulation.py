@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._sums import _max_distance
+from ._sums import _max_distance, _max_ratio
 from .errors import SimulationError
 
 
@@ -246,7 +246,8 @@ class Simulation:
                     # activation stiffening can raise a cell's stiffness 17-fold within a few
                     # steps: re-estimate the stable step at once when any cell stiffened by > 5 %
                     # since the last estimate (a cheap max over cells each step)
-                    if self.reestimate_every and np.max(self.control.element_scale / self._scale_estimated) > 1.05:
+                    sc, se = self.control.element_scale, self._scale_estimated
+                    if self.reestimate_every and (_max_ratio(sc, se) if sc.shape == se.shape else np.max(sc / se)) > 1.05:
                         self._reestimate()
                 dt = min(self.dt, t_end - s0.t)
                 integ.step(m, s0, s1, self.control, dt)

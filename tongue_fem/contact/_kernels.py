@@ -26,14 +26,25 @@ def _max0(x):
 def _penalty(rows, cells, e_over_h, count, area, fkn, scale, has_scale, out):
     """out (k,) [N/m] = fkn area (bincount(rows, e_over_h scale[cells]) / count): the penalty
     stiffness of :mod:`~tongue_fem.contact.penalty` (without ``has_scale``: e_over_h unscaled), each
-    node's terms added in the order of ``rows`` from 0.0 as ``np.bincount`` adds them."""
+    node's terms added in the order of ``rows`` from 0.0 as ``np.bincount`` adds them. fkn (k,) per
+    node (the pair's FKN; several pairs in one call: their rows, cells, ... concatenated, rows offset)."""
     n = out.shape[0]
     for i in range(n):
         out[i] = 0.0
     for j in range(rows.shape[0]):
         out[rows[j]] += e_over_h[j] * scale[cells[j]] if has_scale else e_over_h[j]
     for i in range(n):
-        out[i] = (fkn * area[i]) * (out[i] / count[i])
+        out[i] = (fkn[i] * area[i]) * (out[i] / count[i])
+
+
+@njit(cache=True)
+def _gather_rows(x, nodes, out):
+    """out[i] = x[nodes[i]] (x (n, 3), out (k, 3)): x[nodes] into an existing array."""
+    for i in range(nodes.shape[0]):
+        a = nodes[i]
+        out[i, 0] = x[a, 0]
+        out[i, 1] = x[a, 1]
+        out[i, 2] = x[a, 2]
 
 
 @njit(cache=True)

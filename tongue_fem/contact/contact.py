@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh.surface import TriangleSurface
 from ..protocols import Component
 from . import _kernels as CK
 from .pair import ContactMemory, PairMemory
@@ -134,6 +135,22 @@ class Contact(Component):
         """{pair: (k,) normal penalty stiffness [N/m]} for the given control (passive if None)."""
         return {p.name: self._stiffness(model, control, i).copy() for i, p in enumerate(self.pairs)}
 
+    def _k_all(self, model, control, mem) -> list:
+        """[k] of every pair for ``control`` (not None): :meth:`_stiffness` of each pair, with one
+        comparison of ``control.element_scale`` while the pairs share the copy of the last one and
+        one kernel call for all pairs when it changed (the same values: k is a function of it)."""
+        sts = mem.pairs
+        ks = sts[0].k_scale if sts else None
+        scale = control.element_scale
+        if ks is not None and all(st.k is not None and st.k_scale is ks for st in sts):
+            if ks.shape == scale.shape and _equal(ks, scale):
+                return [st.k for st in sts]
+        k = self.penalty.stiffness_all(model, control)
+        copy = np.array(scale, dtype=float)
+        for st, ki in zip(sts, k):
+            st.k, st.k_scale = ki, copy
+        return k
+
     def _k(self, model, control, i, st):
         """The stiffness for ``control``; without one, the run's last (the passive one before any)."""
         if control is not None or st.k is None:
@@ -151,8 +168,17 @@ class Contact(Component):
                 same = _equal(st.cache_x, x[nodes])
             if same:
                 return st.cache_x, st.cache_q
-        xs = x[nodes]
-        q = self.pairs[i].target.query(xs, cache=st.search)
+        target = self.pairs[i].target
+        if (isinstance(target, TriangleSurface) and st.cache_x is not None and st.cache_x.shape == (len(nodes), 3)
+                and isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
+                and x.shape[0] >= self._rows_needed[i]):
+            # the last query's arrays are the cache's: written again in place (no new arrays)
+            xs = st.cache_x
+            CK._gather_rows(x, nodes, xs)
+            q = target.query(xs, cache=st.search, out=st.cache_q)
+        else:
+            xs = x[nodes]
+            q = target.query(xs, cache=st.search)
         st.cache_x, st.cache_q = xs, q
         return xs, q
 
@@ -190,9 +216,10 @@ class Contact(Component):
     def add_forces(self, model, state, control, f) -> None:
         """Add the contact forces [N] of every pair into f (n_nodes, 3)."""
         mem = self.entry(state)
+        ks = self._k_all(model, control, mem) if control is not None else None
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
-            k = self._k(model, control, i, st)
+            k = ks[i] if ks is not None else self._k(model, control, i, st)
             xs, q = self._query(i, state.x, st)
             if pair.friction <= 0:  # the kernel of the lines below
                 CK._normal_forces(q.gap, q.normal, q.status, st.lam, k, pair.nodes, f)
@@ -274,22 +301,15 @@ class Contact(Component):
         """A frictionless pair's update by the kernel (the same numbers as ``_augment_numpy``)."""
         pair = self.pairs[i]
         n = pair.n_nodes
-        if getattr(st, "_scratch", None) is None or len(st._scratch[0]) != n:
-            st._scratch = (np.empty(n), np.empty(n), np.empty(9))
-        p, buf, stats = st._scratch
-        stats[:] = (st.update_energy, st.n_updates, st.ignored_deep, st.n_active, st.pen, st.force, st.max_pen,
-                    st.max_force, st.max_node_force)
+        if getattr(st, "_scratch", None) is None or len(st._scratch) != 2 or len(st._scratch[0]) != n:
+            st._scratch = (np.empty(n), np.empty(n))
+        p, buf = st._scratch
         v = state.v
         has_v = v is not None
         cnt = CK._augment(CK.MODES[mode], q.gap, q.normal, q.status, st.lam, k, pair.nodes, model.mass,
                           v if has_v else np.zeros((1, 3)), has_v, float(state.t),
                           float(st.t_prev) if st.t_prev is not None else 0.0, st.t_prev is not None, pair.ftoln,
-                          self.gate, self.al_relaxation, st.vn_prev, st.quiet, p, buf, stats)
-        st.update_energy = float(stats[0])
-        st.n_updates = int(stats[1])
-        st.ignored_deep, st.n_active = int(stats[2]), int(stats[3])
-        st.pen, st.force = float(stats[4]), float(stats[5])
-        st.max_pen, st.max_force, st.max_node_force = float(stats[6]), float(stats[7]), float(stats[8])
+                          self.gate, self.al_relaxation, st.vn_prev, st.quiet, p, buf, st.stats)
         st.t_prev = state.t
         return int(cnt)
 

@@ -71,24 +71,41 @@ class PairMemory:
         self.search = QueryCache(k)       # per-node memory of the last full search (TriangleSurface)
         self.k = None                     # (k,) [N/m], last normal stiffness used
         self.k_scale = None               # the control.element_scale it was made for (None: passive)
-        # bookkeeping
-        self.max_pen = 0.0
-        self.max_force = 0.0
-        self.max_node_force = 0.0
-        self.n_updates = 0
-        self.update_energy = 0.0
+        # bookkeeping: the statistics of _STATS live in one array, which the update kernel reads and
+        # writes in place (contact._kernels._augment's stats)
+        self.stats = np.zeros(len(_STATS))
         self.friction_dissipated = 0.0
-        self.ignored_deep = 0
-        self.force = 0.0
-        self.pen = 0.0
-        self.n_active = 0
 
 
     def __setstate__(self, d):
-        # a run memory pickled before the search cache existed gets an empty one
+        # a run memory pickled before the search cache existed gets an empty one, one pickled
+        # before the statistics array its attributes in one
+        d = dict(d)
+        if "stats" not in d:
+            d["stats"] = np.array([float(d.pop(name, 0.0)) for name, _ in _STATS])
         self.__dict__.update(d)
         if "search" not in d:
             self.search = QueryCache(len(self.lam))
+
+
+def _stat(index: int, kind):
+    def get(self):
+        return kind(self.stats[index])
+
+    def set_(self, value):
+        self.stats[index] = value
+
+    return property(get, set_)
+
+
+# the run statistics of a pair, in the order of the update kernel's stats array: update_energy [J]
+# (energy added by multiplier updates), n_updates, ignored_deep (nodes behind max_depth), n_active,
+# pen [m] / force [N] (last accepted state's largest penetration / total normal force), their run
+# maxima max_pen [m], max_force [N] and max_node_force [N]
+_STATS = (("update_energy", float), ("n_updates", int), ("ignored_deep", int), ("n_active", int), ("pen", float),
+          ("force", float), ("max_pen", float), ("max_force", float), ("max_node_force", float))
+for _i, (_name, _kind) in enumerate(_STATS):
+    setattr(PairMemory, _name, _stat(_i, _kind))
 
 
 @dataclass

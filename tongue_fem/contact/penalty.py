@@ -33,6 +33,7 @@ class PenaltyStiffness:
         self._stiff_model = None
         self._bfaces = None
         self._bfaces_model = None
+        self._all = None  # the derived pairs' data concatenated (stiffness_all)
 
     def stiffness(self, model, control, i) -> np.ndarray:
         """(k,) [N/m] of pair i for ``control`` (passive if None)."""
@@ -40,20 +41,34 @@ class PenaltyStiffness:
         if pair.stiffness is not None:
             return pair.stiffness
         self._prepare(model)
-        d = self._stiff_data[i]
+        return self._evaluate(self._stiff_data[i], control, (pair.name,))
+
+    def stiffness_all(self, model, control) -> list:
+        """[(k_i,) [N/m] of every pair] for ``control`` (passive if None): the values of
+        :meth:`stiffness` pair by pair, the derived ones from one kernel call (fresh arrays)."""
+        self._prepare(model)
+        out = [p.stiffness for p in self.pairs]
+        if self._all is not None:
+            k = self._evaluate(self._all, control, tuple(p.name for p in self.pairs if p.stiffness is None))
+            for i, (a, b) in self._all["spans"].items():
+                out[i] = k[a:b]
+        return out
+
+    def _evaluate(self, d, control, names) -> np.ndarray:
         scale = control.element_scale if (control is not None and self.follow_activation) else None
         has_scale = scale is not None and len(scale) > 0
         if has_scale:
             if not (isinstance(scale, np.ndarray) and scale.dtype == np.float64 and scale.flags.c_contiguous):
                 scale = np.ascontiguousarray(scale, dtype=np.float64)
             if len(scale) <= d["max_cell"]:
-                raise IndexError(f"contact pair {pair.name!r}: control.element_scale has {len(scale)} cells, "
-                                 f"the pair's elements reach cell {d['max_cell']}")
+                short = [n for n, m in zip(names, d["max_cells"]) if len(scale) <= m]
+                raise IndexError(f"contact pair {short[0]!r}: control.element_scale has {len(scale)} cells, "
+                                 f"the pair's elements reach cell {d['max_cells'][names.index(short[0])]}")
         else:
             scale = d["e_over_h"]  # not read
         # the kernel of fkn * area * (bincount(rows, e_over_h * scale[cells]) / count)
-        k = np.empty(pair.n_nodes)
-        CK._penalty(d["rows"], d["cells"], d["e_over_h"], d["count"], d["area"], pair.fkn, scale, has_scale, k)
+        k = np.empty(len(d["area"]))
+        CK._penalty(d["rows"], d["cells"], d["e_over_h"], d["count"], d["area"], d["fkn"], scale, has_scale, k)
         return k
 
     def _prepare(self, model):
@@ -101,9 +116,23 @@ class PenaltyStiffness:
             data.append({"rows": np.ascontiguousarray(rows, dtype=np.int64), "cells": cells,
                          "e_over_h": np.ascontiguousarray(np.concatenate(e_over_h), dtype=np.float64),
                          "count": cnt, "area": np.ascontiguousarray(area, dtype=np.float64),
-                         "max_cell": int(cells.max())})
+                         "fkn": np.full(len(nodes), float(pair.fkn)), "max_cell": int(cells.max()),
+                         "max_cells": (int(cells.max()),)})
         self._stiff_data = data
         self._stiff_model = model
+        derived = [(i, d) for i, d in enumerate(data) if d is not None]
+        self._all = None
+        if derived:  # one kernel call for every derived pair: rows offset, the rest concatenated
+            spans, start, rows = {}, 0, []
+            for i, d in derived:
+                spans[i] = (start, start + len(d["area"]))
+                rows.append(d["rows"] + start)
+                start += len(d["area"])
+            cat = {key: np.ascontiguousarray(np.concatenate([d[key] for _, d in derived]))
+                   for key in ("cells", "e_over_h", "count", "area", "fkn")}
+            self._all = dict(cat, rows=np.concatenate(rows), spans=spans,
+                             max_cell=max(d["max_cell"] for _, d in derived),
+                             max_cells=tuple(d["max_cell"] for _, d in derived))
 
     def _node_areas(self, model, nodes):
         """(n_nodes,) tributary areas [m^2] from the boundary faces whose nodes all belong to ``nodes``."""

@@ -128,18 +128,12 @@ class MuscleController(ControllerBase):
                            minlength=self.n_muscles)
 
     def _check_control(self, model, control):
-        if np.shape(control.fiber_tension) != (self.n_fibers,):
-            control.fiber_tension = np.zeros(self.n_fibers)
-        if np.shape(control.fiber_activation) != (self.n_fibers,):
-            control.fiber_activation = np.zeros(self.n_fibers)
-        if np.shape(control.muscle_activation) != (self.n_muscles,):
-            control.muscle_activation = np.zeros(self.n_muscles)
-        if np.shape(control.fiber_length_gain) != (self.n_fibers,):
-            control.fiber_length_gain = np.zeros(self.n_fibers)
-        if np.shape(control.fiber_rate_gain) != (self.n_fibers,):
-            control.fiber_rate_gain = np.zeros(self.n_fibers)
-        if np.shape(control.fiber_reflex_rate_gain) != (self.n_fibers,):
-            control.fiber_reflex_rate_gain = np.zeros(self.n_fibers)
+        nf, nm = (self.n_fibers,), (self.n_muscles,)
+        for name, shape in (("fiber_tension", nf), ("fiber_activation", nf), ("muscle_activation", nm),
+                            ("fiber_length_gain", nf), ("fiber_rate_gain", nf), ("fiber_reflex_rate_gain", nf)):
+            v = getattr(control, name)
+            if getattr(v, "shape", None) != shape and np.shape(v) != shape:  # (np.shape: lists too)
+                setattr(control, name, np.zeros(shape[0]))
         if self._all_cells.size and self.stiffening:
             n = len(control.element_scale)
             if self._all_cells[-1] >= n:

@@ -43,7 +43,7 @@ def _weigh(S, q, c, dj, cw):
         cw[4] -= d
 
 
-O_KB = 200  # element matrix in W: Ke[(a, i), (b, k)] at W[O_KB + 64 (3 i + k) + 8 a + b] (b >= a filled)
+O_KB = 200  # element matrix in W: Ke[(a, i), (b, k)] at W[O_KB + 64 (3 i + k) + 8 a + b] (b >= a read)
 O_GU = O_KB + 576  # G_ab without weight (c01 terms)
 NW = O_GU + 8
 
@@ -57,9 +57,9 @@ def _clear_Ke(W, k):
                 W[O_KB + 64 * m + 8 * a + b] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _point_stiffness(dq, S, q, cw, c01, W, k):
-    """Ke[a i, b k] += sum_JL dN_aJ A_iJkL dN_bL for the blocks b >= a, A at lane q of S.
+    """Ke[a i, b k] += sum_JL dN_aJ A_iJkL dN_bL for the blocks b >= a (read by the scatter), A at lane q of S.
 
     A = cw0 II + cw1 F(x)F + cw2 (F(x)G + G(x)F) + cw3 G(x)G + cw4 G[x]G + cw5 (M(x)G + G(x)M)
         + cw6 (F[x]F + 1(x)_C + B(x)_1)   (materials/_kernels.py; cw already weighted).
@@ -68,8 +68,11 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
     B(x)_1 -> B_ik G_ab. So the 3x3 block is (cw0 G_ab + cw6 u_a.u_b) I + u_a p_b^T + g_a r_b^T + x_a-swap
     [+ c01 terms] with p = cw1 u + cw2 g, r = cw2 u + cw3 g + cw5 m, x = cw4 g, v = cw5 g, y = cw6 u.
     dq : (3, k), dq[j, b] = dN_b/dX_j; c01 : bool (M, B, F[x]F terms); W : (NW,) work array, the node
-    vectors (component c of node b at W[8 c + b]) and the element matrix (O_KB). Everything in one array
-    and the node loops with a run-time length: the b loops vectorise without run-time alias checks.
+    vectors (component c of node b at W[8 c + b]) and the element matrix (O_KB). Everything in one array,
+    so the b loops vectorise without run-time alias checks. Every b loop runs over all k nodes, the
+    blocks b < a included (computed, never read): inlined with the hex8 caller's constant k = 8 they
+    are two <4 x double> lanes, where the triangle's 8 - a trips ran scalar. The blocks b >= a get the
+    operations they had (the same bits; the ICP tongue's F-bar tangent 3.6-4.0 -> 2.7-3.3 ms).
     """
     f00 = S[O_F + q]
     f01 = S[O_F + 8 + q]
@@ -139,12 +142,12 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
         ua0 = W[a]
         ua1 = W[8 + a]
         ua2 = W[16 + a]
-        for b in range(a, k):
+        for b in range(k):
             G = da0 * dq[0, b] + da1 * dq[1, b] + da2 * dq[2, b]
             W[O_GU + b] = G
             W[192 + b] = w0 * G
         if c01:
-            for b in range(a, k):
+            for b in range(k):
                 W[192 + b] += w6 * (ua0 * W[b] + ua1 * W[8 + b] + ua2 * W[16 + b])
         ga0 = W[24 + a]
         ga1 = W[32 + a]
@@ -153,7 +156,7 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
         xa1 = W[104 + a]
         xa2 = W[112 + a]
         o = O_KB + 8 * a
-        for b in range(a, k):
+        for b in range(k):
             pb0 = W[48 + b]
             pb1 = W[56 + b]
             pb2 = W[64 + b]
@@ -182,7 +185,7 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
                            + S[O_F + 24 * i + 8 + q] * S[O_F + 24 * kk + 8 + q]
                            + S[O_F + 24 * i + 16 + q] * S[O_F + 24 * kk + 16 + q])
                     oo = o + 64 * (3 * i + kk)
-                    for b in range(a, k):
+                    for b in range(k):
                         W[oo + b] += mai * W[144 + 8 * kk + b] + W[8 * i + b] * yak + w6 * W[O_GU + b] * bik
 
 
@@ -211,15 +214,14 @@ def _scatter_Ke_sym(eb, es, e, W, data):
 
 # ----------------------------------------------------------------------------- hex8 full / F-bar
 @njit(cache=True, error_model="numpy", inline="always")
-def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W):
+def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W, nq, k):
     """Upper block triangle of the hex8 element matrix into W[O_KB] (zeroed here).
 
     full: s sum_q w0_q B^T A B. F-bar: s [sum_q w0_q B^T A_iso B + V0 (K dJm dJm^T + U'(Jm) d2Jm)],
     dJm = G / V0 with G_a = sum_q w0_q cof(F_q) dN_aq, d2Jm = (1/V0) sum_q w0_q d2J_q (the d2J_q term
-    enters the point coefficients, _weigh). G : (3, 8) scratch.
+    enters the point coefficients, _weigh). G : (3, 8) scratch. nq, k : the points and nodes (the
+    callers pass the 2x2x2 rule's 8 and 8 as constants: LLVM then vectorises the lane loops).
     """
-    nq = dNt.shape[3]
-    k = conn.shape[1]
     K = prm[4]
     c01 = prm[1] != 0.0
     _clear_Ke(W, 8)
@@ -267,8 +269,12 @@ def _tangent_hex8(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, fbar
     cw = np.empty(N_COEFFS)
     G = np.empty((3, 8))
     W = np.empty(NW)
+    nq, k = dNt.shape[3], conn.shape[1]
     for e in range(conn.shape[0]):
-        _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W)
+        if nq == 8 and k == 8:  # constants (see _hex8_Ke)
+            _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, 8, 8)
+        else:
+            _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, nq, k)
         _scatter_Ke_sym(eb, es, e, W, data)
 
 
@@ -277,6 +283,7 @@ def _tangent_hex8_par(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, 
     """_tangent_hex8 over threads, colour by colour: the elements order[cptr[c]:cptr[c+1]] of colour c
     share no node, so their scatters never touch the same entry and each entry receives its element
     contributions in colour order, whatever the thread count (deterministic)."""
+    nq, k = dNt.shape[3], conn.shape[1]
     for c in range(cptr.shape[0] - 1):
         lo = cptr[c]
         nel = cptr[c + 1] - lo
@@ -289,7 +296,10 @@ def _tangent_hex8_par(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, 
             W = np.empty(NW)
             for t in range(lo + ch * nel // nchunk, lo + (ch + 1) * nel // nchunk):
                 e = order[t]
-                _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W)
+                if nq == 8 and k == 8:  # constants (see _hex8_Ke)
+                    _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, 8, 8)
+                else:
+                    _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, nq, k)
                 _scatter_Ke_sym(eb, es, e, W, data)
 
 

@@ -197,7 +197,7 @@ class CentralDifference:
             dx = x_new - x
             for p in model.prescribed:
                 work -= float(np.sum((f[p.nodes] - Cv[p.nodes]) * dx[p.nodes]))
-        if not finite or not np.isfinite(dq).all():
+        if not finite:  # x_new = x + dt (v + dq) (rigid nodes: from dq's rigid part): a non-finite dq shows in it
             bad = np.flatnonzero(~np.isfinite(x_new).all(1))
             node = int(bad[0]) if len(bad) else -1
             raise SimulationError(

@@ -32,6 +32,8 @@ one pass).
 """
 from __future__ import annotations
 
+import math
+
 import contextlib
 import os
 
@@ -242,7 +244,11 @@ class Factorisation:
 
     def rotated_since(self, state, tolerance: float = 0.05) -> bool:
         """Has a rigid region of ``state`` turned by more than ~tolerance [rad] since the factorisation?"""
-        return any(np.linalg.norm(rs.rotation - R0) > tolerance for R0, rs in zip(self.rotations, state.rigid))
+        for R0, rs in zip(self.rotations, state.rigid):
+            d = (rs.rotation - R0).ravel()
+            if math.sqrt(d.dot(d)) > tolerance:  # np.linalg.norm's Frobenius norm, without its layers
+                return True
+        return False
 
     def __getstate__(self):
         d = dict(self.__dict__)

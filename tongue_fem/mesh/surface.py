@@ -317,7 +317,7 @@ class TriangleSurface:
 
     # ------------------------------------------------------------ queries
     def query(self, points, method: str = "grid", radius: float | None = None,
-              max_depth: float | None = None, cache: QueryCache | None = None) -> Query:
+              max_depth: float | None = None, cache: QueryCache | None = None, out: Query | None = None) -> Query:
         """Closest point, signed gap, normal, status and triangle for every point (see class notes).
 
         method : "grid" (default, accelerated; uses the surface's own radius) or "brute" (every
@@ -328,14 +328,19 @@ class TriangleSurface:
             not keep), only the few triangles it kept are evaluated. The results are those of the
             uncached search, bit for bit (the kernel's docstring gives the bound); a contact pair
             keeps one per run for its nodes (the tongue moves ~1 um per explicit step).
+        out : a Query of len(points) to write the results into (and return) instead of new arrays
         """
         p = as_points(points)
         k = len(p)
-        gap = np.empty(k)
-        normal = np.empty((k, 3))
-        closest = np.empty((k, 3))
-        tri = np.empty(k, np.int64)
-        status = np.empty(k, np.int64)
+        if out is not None and len(out.gap) == k:
+            gap, normal, closest, tri, status = out.gap, out.normal, out.closest, out.triangle, out.status
+        else:
+            out = None
+            gap = np.empty(k)
+            normal = np.empty((k, 3))
+            closest = np.empty((k, 3))
+            tri = np.empty(k, np.int64)
+            status = np.empty(k, np.int64)
         md = self.max_depth if max_depth is None else float(max_depth)
         if method == "grid":
             if radius is not None and radius > self.radius:
@@ -368,7 +373,7 @@ class TriangleSurface:
             raise ValueError(f"method must be 'grid' or 'brute', got {method!r}")
         # the search radius covers max_depth behind the surface; on the allowed side only cutoff:
         # the kernels mark an active point with gap > rc FAR (gap inf, normal 0, triangle -1)
-        return Query(gap, normal, closest, status, tri)
+        return out if out is not None else Query(gap, normal, closest, status, tri)
 
     def gap(self, points):
         q = self.query(points)
