@@ -4,8 +4,10 @@ Targets (written before the runs, from issue 16):
 
 * ``preview`` (backward Euler, 10 ms): step loop <= 0.5 s per simulated s; the whole
   ``tongue-sim run`` process for 1 s simulated <= 2.5 s wall;
-* ``paper`` (central difference at 0.9 of the stable step): step loop <= 10 s per simulated s
-  (measured over ``--paper-duration`` simulated seconds and scaled);
+* ``paper`` (central difference at 0.9 of the stable step): step loop <= 10 s per simulated s,
+  measured over ``--paper-duration`` simulated seconds (default the scene's whole 1 s; rounds up to
+  8 measured its first 0.1 s and scaled it, which charged the run's one-off costs, its sparse
+  analysis, first factorisation and the short last step's factorisation, ten times over);
 * static equilibrium of a paper scene <= 1 s (a hook: :func:`static_seconds` times the ``static``
   integrator's equilibrium of the scene, or ``tongue_fem.equilibrium.solve`` where that package
   exists): the first solve of a new process is the verdict's figure; the same solve again in that
@@ -274,7 +276,8 @@ def main(argv=None) -> int:
     ap.add_argument("--vs", help="another checkout of the package (the 'before'), run interleaved with this one")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, nargs="*", default=[1, 2])
-    ap.add_argument("--paper-duration", type=float, default=0.1, help="simulated seconds of the explicit run")
+    ap.add_argument("--paper-duration", type=float, default=1.0,
+                    help="simulated seconds of the explicit run (default 1: the Figure 5 scene's duration)")
     ap.add_argument("--phases", nargs="*", default=["preview", "paper", "process", "static"])
     ap.add_argument("--solvers", action="store_true", help="also compare the sparse solvers")
     ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_speed.json"))
