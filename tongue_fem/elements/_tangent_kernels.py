@@ -257,7 +257,7 @@ def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W, nq
                 ci = c1 * G[i, a]
                 for kk in range(3):
                     o = O_KB + 64 * (3 * i + kk) + 8 * a
-                    for b in range(a, k):
+                    for b in range(k):  # b < a too (unread), as in _point_stiffness
                         W[o + b] += ci * G[kk, b]
 
 
