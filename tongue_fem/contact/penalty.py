@@ -26,6 +26,8 @@ class PenaltyStiffness:
     pairs : list of ContactPair; follow_activation : bool, k follows ``control.element_scale``.
     """
 
+    _all = None  # (the default of one pickled before the concatenated data existed)
+
     def __init__(self, pairs, follow_activation: bool = True):
         self.pairs = pairs
         self.follow_activation = bool(follow_activation)
@@ -48,9 +50,10 @@ class PenaltyStiffness:
         :meth:`stiffness` pair by pair, the derived ones from one kernel call (fresh arrays)."""
         self._prepare(model)
         out = [p.stiffness for p in self.pairs]
-        if self._all is not None:
-            k = self._evaluate(self._all, control, tuple(p.name for p in self.pairs if p.stiffness is None))
-            for i, (a, b) in self._all["spans"].items():
+        d = self._concatenated()
+        if d is not None:
+            k = self._evaluate(d, control, tuple(p.name for p in self.pairs if p.stiffness is None))
+            for i, (a, b) in d["spans"].items():
                 out[i] = k[a:b]
         return out
 
@@ -72,7 +75,8 @@ class PenaltyStiffness:
         return k
 
     def _prepare(self, model):
-        if self._stiff_model is model and self._stiff_data is not None:
+        if (self._stiff_model is model and self._stiff_data is not None
+                and all(d is None or "fkn" in d for d in self._stiff_data)):  # (not one pickled before fkn)
             return
         data = []
         blocks = model.blocks
@@ -120,9 +124,14 @@ class PenaltyStiffness:
                          "max_cells": (int(cells.max()),)})
         self._stiff_data = data
         self._stiff_model = model
-        derived = [(i, d) for i, d in enumerate(data) if d is not None]
         self._all = None
-        if derived:  # one kernel call for every derived pair: rows offset, the rest concatenated
+
+    def _concatenated(self):
+        """The derived pairs' data concatenated for one kernel call (rows offset), or None."""
+        if self._all is None:
+            derived = [(i, d) for i, d in enumerate(self._stiff_data) if d is not None]
+            if not derived:
+                return None
             spans, start, rows = {}, 0, []
             for i, d in derived:
                 spans[i] = (start, start + len(d["area"]))
@@ -133,6 +142,7 @@ class PenaltyStiffness:
             self._all = dict(cat, rows=np.concatenate(rows), spans=spans,
                              max_cell=max(d["max_cell"] for _, d in derived),
                              max_cells=tuple(d["max_cell"] for _, d in derived))
+        return self._all
 
     def _node_areas(self, model, nodes):
         """(n_nodes,) tributary areas [m^2] from the boundary faces whose nodes all belong to ``nodes``."""
