@@ -46,7 +46,11 @@ def add_curvature_tangent(model, state, control, rows: list, cols: list, vals: l
         T = pair.target
         if not isinstance(T, TriangleSurface):
             continue
-        q = T.query(state.x[pair.nodes])
+        # the query the contact component made at this state, if any (the same bits as a fresh one:
+        # the cached grid search gives the uncached one's results, mesh/_surface_kernels.py)
+        q = ct.query_at(i, state.x, mem.pairs[i])
+        if q is None:
+            q = T.query(state.x[pair.nodes])
         act = q.status == 1
         if not act.any():
             continue

@@ -17,6 +17,11 @@ and per call only fills value arrays:
   B^T A_RR B plus sum_i [g_i]x [r_i]x of the nodal residual g (different summation order from
   SciPy's triple product: round-off, checked against it in tests/test_newton_matrix.py).
 
+The values are filled by the numba kernels of :mod:`._fill_kernels` with the operations of the
+NumPy / SciPy expressions above in their order (the same bits, checked in
+tests/test_newton_matrix_kernels_match_numpy_bits.py); the rigid block's B^T Y_RR stays NumPy's
+product.
+
 A component entry outside P (a contact pair touching a new node pair) rebuilds the pattern and
 the maps once and goes on. The build costs several matrices' worth (ICP tongue: ~0.14 s against
 14.3 -> 8.9 ms per matrix), so ImplicitBase uses it with full Newton only (a matrix per
@@ -29,8 +34,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._sets import unique
+from . import _fill_kernels as FK
 from ._pattern_kernels import _positions
-from .rigid import rigid_block, skew
 
 
 def _keys(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
@@ -110,6 +115,15 @@ class NewtonMatrix:
         self._jidx = (uk % ng).astype(np.int32)
         self._jptr = np.searchsorted(uk // ng, np.arange(ng + 1)).astype(np.int32)
         self._n_ff, self._n_fr, self._n_rf = len(ff_r), len(fr_r), len(rf_r)
+        # where each produced part lands in J's values (the kernels write there directly)
+        o1, o2, o3 = len(ff_r), len(ff_r) + len(fr_r), len(ff_r) + len(fr_r) + len(rf_r)
+        self._dst_ff, self._dst_fr, self._dst_rf, self._dst_rr = pos[:o1], pos[o1:o2], pos[o2:o3], pos[o3:]
+        self._z_all = np.arange(len(zc), dtype=np.int64)
+        self._rr_dst = np.arange(len(self._y_rigid_local) * nrg, dtype=np.int64)
+        # the kernels add at distinct positions, as NumPy's data[pos] += v does (a repeated position
+        # would be added once there): checked, else nodal_values keeps the NumPy expressions
+        self._distinct = all(len(unique(p)) == len(p) for _, _, p in self._blocks) and (
+            self._k0 is None or len(unique(self._k0)) == len(self._k0))
         self.rebuilds += 1
 
     def _sub(self, src, r, c):
@@ -122,20 +136,48 @@ class NewtonMatrix:
 
     # ------------------------------------------------------------ assembly
     def nodal_values(self, block_mats, kc_rows, kc_cols, kc_vals, cm, cc, ck) -> np.ndarray:
-        """A = cm M + cc C + ck (Ke + Kc) on the kept pattern P (its values, (nnz_P,))."""
+        """A = cm M + cc C + ck (Ke + Kc) on the kept pattern P: its values (nnz_P,) [N/m, kg/s^2].
+
+        block_mats: the element blocks' tangents (CSR, (3n, 3n)); kc_rows, kc_cols (t,) int64,
+        kc_vals (t,) [N/m]: the components' COO triplets; cm, cc, ck the coefficients. The values
+        are those of NumPy's ``data = zeros; data[pos] += K.data (each block); data +=
+        bincount(kpos, kc_vals); data *= ck; data[diag] += mass3 (cm + cc alpha); data[k0] +=
+        (cc beta) K0.data`` (:func:`_nodal_values_numpy`), bit for bit, filled by the kernels of
+        :mod:`._fill_kernels`."""
         n3 = self.n3
         kk = kc_rows.astype(np.int64) * n3 + kc_cols.astype(np.int64)
         if self._P is None or len(self._blocks) != len(block_mats) or any(
-                not (np.array_equal(K.indptr, p) and np.array_equal(K.indices, i))
+                not (FK._same_ints(K.indptr, p) and FK._same_ints(K.indices, i))
                 for K, (p, i, _) in zip(block_mats, self._blocks)):
             self._build(block_mats, kk)
-        if self._kc_keys is None or not np.array_equal(kk, self._kc_keys[0]):
+        if self._kc_keys is None or not FK._same_ints(kk, self._kc_keys[0]):
             pos = _positions(self._P, self._row_ptr, n3, kk)
             if np.any(pos < 0):  # entries outside the pattern: grow it once
                 self._extra = np.union1d(self._extra, kk)
                 self._build(block_mats, kk)
                 pos = _positions(self._P, self._row_ptr, n3, kk)
-            self._kc_keys = (kk, pos)
+            upos, inv = np.unique(pos, return_inverse=True)
+            self._kc_keys = (kk, pos, upos.astype(np.int64), inv.astype(np.int64).ravel())
+        if not self._distinct or any(K.data.dtype != np.float64 for K in block_mats) or (
+                self.damping.K0 is not None and self.damping.K0.data.dtype != np.float64):
+            return self._nodal_values_numpy(block_mats, kk, kc_vals, cm, cc, ck)
+        data = np.zeros(len(self._P))
+        for K, (_, _, pos) in zip(block_mats, self._blocks):
+            FK._add_at(data, pos, K.data)
+        dm = self.damping
+        k0 = dm.K0 is not None and cc != 0
+        FK._finish_nodal(data, self._kc_keys[2], self._kc_keys[3], np.ascontiguousarray(kc_vals, np.float64),
+                         float(ck), self._diag, dm.mass3, float(cm + cc * dm.alpha),
+                         self._k0 if k0 else self._none, dm.K0.data if k0 else self._no_vals,
+                         float(cc * dm.beta) if k0 else 0.0)
+        return data
+
+    _none = np.zeros(0, np.int64)
+    _no_vals = np.zeros(0)
+
+    def _nodal_values_numpy(self, block_mats, kk, kc_vals, cm, cc, ck) -> np.ndarray:
+        """:meth:`nodal_values`'s values by NumPy (the kernels' reference; the path of a pattern
+        with a repeated position)."""
         data = np.zeros(len(self._P))
         for K, (_, _, pos) in zip(block_mats, self._blocks):
             data[pos] += K.data
@@ -164,22 +206,26 @@ class NewtonMatrix:
         """T^T A T + the rigid geometric block for A's values ``a`` on P (a CSC matrix); with
         ``keep_zeros`` its exact zeros stay as stored entries (every matrix of P the same pattern)."""
         d = self.dofs
-        vals = [a[self._src_ff]]
+        a = np.ascontiguousarray(a, np.float64)
+        data = np.empty(len(self._jidx))
+        FK._gather(data, self._dst_ff, a, self._src_ff)
         if self._nrg:
+            # Y = A[rows_y, R] B and Z = A[R, cols_z]^T B as SciPy's sparse-dense products sum them
+            # (FK._rows_times), written into J; the rigid block B^T Y_RR + G by NumPy as before
             B = np.zeros((self._nr, self._nrg))
             G = np.zeros((self._nrg, self._nrg))
             k0 = 0
             for b, c0, rb, _, r in d._rigid(state):
-                k = 3 * len(r)
-                B[k0:k0 + k, 6 * b:6 * b + 6] = rigid_block(r).reshape(k, 6)
-                G[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] = np.einsum("kij,kjl->il", skew(nodal[rb.nodes]), skew(r))
-                k0 += k
+                FK._rigid_rows(np.ascontiguousarray(r, np.float64), B, k0, 6 * b)
+                FK._rigid_geometric(np.ascontiguousarray(nodal[rb.nodes], np.float64),
+                                    np.ascontiguousarray(r, np.float64), G, 6 * b + 3)
+                k0 += 3 * len(r)
             (yp, yc, ys), (zp, zc, zs) = self._ycol, self._zcol
-            Y = sp.csr_matrix((a[ys], yc, yp), shape=(len(yp) - 1, self._nr)) @ B   # A[rows_y, R] B
-            Z = sp.csr_matrix((a[zs], zc, zp), shape=(len(zp) - 1, self._nr)) @ B   # A[R, cols_z]^T B
-            vals += [Y[self._y_free_local].ravel(), Z.ravel(), (B.T @ Y[self._y_rigid_local] + G).ravel()]
-        data = np.empty(len(self._jidx))
-        data[self._jpos] = np.concatenate(vals)
+            FK._rows_times(yp, yc, ys, a, B, self._y_free_local, self._dst_fr, data)
+            FK._rows_times(zp, zc, zs, a, B, self._z_all, self._dst_rf, data)
+            Yrr = np.empty((len(self._y_rigid_local), self._nrg))
+            FK._rows_times(yp, yc, ys, a, B, self._y_rigid_local, self._rr_dst, Yrr.reshape(-1))
+            data[self._dst_rr] = (B.T @ Yrr + G).ravel()
         ng = d.n_gen
         J = sp.csc_matrix((ng, ng))
         # copies of the kept index arrays (edits of the returned matrix cannot reach the pattern);

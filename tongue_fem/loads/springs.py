@@ -5,6 +5,8 @@ each in the paper) tie it to fixed points and to the jaw.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -38,6 +40,49 @@ def _spring_forces(x, node, other, anchor, k, l0, f):
             if other[s] >= 0:
                 f[other[s], c] -= fc
     return E
+
+
+@njit(cache=True)
+def _spring_tangent(d, l, node, other, k, l0, rows, cols, vals):
+    """COO triplets of the springs' tangent stiffness; returns how many were written.
+
+    d (m, 3) [m]: far end - node; l (m,) [m] their lengths (|d|, as np.linalg.norm gives them);
+    node, other (m,) int64; k (m,) [N/m]; l0 (m,) [m]; rows, cols (36 m,) int64, vals (36 m,)
+    [N/m] filled from the start. Per spring with l >= 1e-300, n = d / l and
+    K = k n n^T + (k (1 - l0 / l)) (I - n n^T), each entry by those operations in that order; the
+    blocks (a, a), (a, b), (b, a), (b, b) (b the other node, if any) with signs +, -, -, +, each
+    3 x 3 row-major: the order and bits of the former per-spring NumPy expression."""
+    t = 0
+    Kb = np.empty((3, 3))
+    ends = np.empty(2, np.int64)
+    sg = np.empty(2)
+    for s in range(node.shape[0]):
+        ls = l[s]
+        if ls < 1e-300:
+            continue
+        n0, n1, n2 = d[s, 0] / ls, d[s, 1] / ls, d[s, 2] / ls
+        nv = (n0, n1, n2)
+        c = k[s] * (1.0 - l0[s] / ls)
+        for i in range(3):
+            for j in range(3):
+                nn = nv[i] * nv[j]
+                e = 1.0 if i == j else 0.0
+                Kb[i, j] = k[s] * nn + c * (e - nn)
+        ne = 1
+        ends[0], sg[0] = node[s], 1.0
+        if other[s] >= 0:
+            ends[1], sg[1] = other[s], -1.0
+            ne = 2
+        for p in range(ne):
+            for q in range(ne):
+                sij = sg[p] * sg[q]
+                for i in range(3):
+                    for j in range(3):
+                        rows[t] = 3 * ends[p] + i
+                        cols[t] = 3 * ends[q] + j
+                        vals[t] = sij * Kb[i, j]
+                        t += 1
+    return t
 
 
 class Springs(Component):
@@ -98,26 +143,24 @@ class Springs(Component):
         return float(np.sqrt(w2.max()))
 
     def add_tangent(self, model, state, control, rows, cols, vals):
+        """Append the COO triplets of the springs' stiffness k n n^T + k (1 - l0/l) (I - n n^T)
+        (:func:`_spring_tangent`) to rows, cols, vals: one array each."""
+        m = len(self.node)
+        if m == 0:
+            return
         x = state.x
-        for s in range(len(self.node)):
-            a, b = int(self.node[s]), int(self.other[s])
-            pb = x[b] if b >= 0 else self.anchor[s]
-            d = pb - x[a]
-            l = float(np.linalg.norm(d))
-            if l < 1e-300:
-                continue
-            n = d / l
-            k = self.k[s]
-            # K = k n n^T + k (1 - l0/l) (I - n n^T)
-            Kb = k * np.outer(n, n) + k * (1.0 - self.l0[s] / l) * (np.eye(3) - np.outer(n, n))
-            ends = [(a, 1.0)] + ([(b, -1.0)] if b >= 0 else [])
-            for i, si in ends:
-                for j, sj in ends:
-                    r = np.repeat(3 * i + np.arange(3), 3)
-                    c = np.tile(3 * j + np.arange(3), 3)
-                    rows.append(r)
-                    cols.append(c)
-                    vals.append((si * sj * Kb).ravel())
+        far = np.where(self.other[:, None] >= 0, x[np.maximum(self.other, 0)], self.anchor)
+        d = far - x[self.node]
+        # |d| per spring by np.linalg.norm's own product (d.dot(d), then the square root): its bits
+        l = np.array([math.sqrt(d[s].dot(d[s])) for s in range(m)])
+        r = np.empty(36 * m, np.int64)
+        c = np.empty(36 * m, np.int64)
+        v = np.empty(36 * m)
+        t = _spring_tangent(d, l, self.node, self.other, self.k, self.l0, r, c, v)
+        if t:
+            rows.append(r[:t])
+            cols.append(c[:t])
+            vals.append(v[:t])
 
     def summary(self, memory=None) -> dict:
         return {"n_springs": int(len(self.node)), "stiffness_N_m": self.k.tolist()}

@@ -1,0 +1,140 @@
+"""numba kernels that fill the kept Newton-matrix pattern's values (private; the wrappers are
+:class:`~.newton_matrix.NewtonMatrix`'s ``nodal_values`` and ``restrict``; each kernel is checked
+bit for bit against the NumPy / SciPy expression it replaced in
+tests/test_newton_matrix_kernels_match_numpy_bits.py).
+
+Every entry gets the floating-point operations of the replaced expression in their order, with no
+reassociation and no fused multiply-add (numba's default: no fastmath), so the values are the same
+bits. Notation: P the nodal pattern (nnz_P,), J the generalised matrix's CSC values (nnz_J,), m the
+rigid columns (6 per rigid region).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _same_ints(a, b):
+    """np.array_equal(a, b) for two 1-D integer arrays (without the comparison array; by chunks
+    of 4096, each an OR reduction that the compiler vectorises)."""
+    n = a.shape[0]
+    if b.shape[0] != n:
+        return False
+    for s in range(0, n, 4096):
+        differ = False
+        for i in range(s, min(n, s + 4096)):
+            differ |= a[i] != b[i]
+        if differ:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _add_at(data, pos, vals):
+    """data[pos] += vals for distinct positions pos (int64, (k,)); data (nnz_P,), vals (k,) [N/m]:
+    NumPy's ``data[pos] += vals`` (a gather, an add and a scatter: one add per entry)."""
+    for p in range(pos.shape[0]):
+        data[pos[p]] += vals[p]
+
+
+@njit(cache=True)
+def _finish_nodal(data, upos, inv, w, ck, diag, mass3, sd, k0pos, k0vals, c0):
+    """The rest of A = cm M + cc C + ck (Ke + Kc) on P after the element blocks, in place on data
+    (nnz_P,) [N/m]. NumPy's (with s = np.bincount(kpos, weights=w, minlength=nnz_P))
+
+        data += s; data *= ck; data[diag] += mass3 * sd; data[k0pos] += c0 * k0vals
+
+    upos (u,) int64: the distinct positions of the component triplets (sorted), inv (t,) int64:
+    each triplet's index in upos, w (t,) [N/m] their values; bincount sums each position's weights
+    from 0.0 in input order, and so does the loop here. On a position no triplet names s is 0.0 and
+    data + 0.0 is data, bit for bit: data is a sum begun at +0.0 (the blocks added to np.zeros), never
+    -0.0, the one value that + 0.0 changes. ck = 1.0 skips the product (x * 1.0 = x exactly).
+    diag (3n,) int64, mass3 (3n,) [kg], sd = cm + cc alpha; k0pos (k,) int64, k0vals (k,) [N/m],
+    c0 = cc beta (k = 0: no K0 term).
+    """
+    nu = upos.shape[0]
+    if w.shape[0] > 0:
+        s = np.zeros(nu)
+        for q in range(w.shape[0]):
+            s[inv[q]] += w[q]
+        for u in range(nu):
+            data[upos[u]] += s[u]
+    if ck != 1.0:
+        for j in range(data.shape[0]):
+            data[j] *= ck
+    for i in range(diag.shape[0]):
+        data[diag[i]] += mass3[i] * sd
+    for p in range(k0pos.shape[0]):
+        data[k0pos[p]] += c0 * k0vals[p]
+
+
+@njit(cache=True)
+def _gather(out, dst, a, src):
+    """out[dst] = a[src] (J's free-free entries: T is the identity there)."""
+    for p in range(src.shape[0]):
+        out[dst[p]] = a[src[p]]
+
+
+@njit(cache=True)
+def _rows_times(ptr, col, src, a, B, rows, dst, out):
+    """out[dst[t m + k]] = (S @ B)[rows[t], k] for S the CSR matrix (ptr, col, a[src]) and B (nc, m)
+    C-ordered: each as SciPy's ``csr_matvecs`` forms it, 0.0 + the products a_jj B[col_jj, k]
+    added in the row's stored order (its loop too: the row's entries outside, the m columns inside)."""
+    m = B.shape[1]
+    acc = np.empty(m)
+    for t in range(rows.shape[0]):
+        i = rows[t]
+        for k in range(m):
+            acc[k] = 0.0
+        for jj in range(ptr[i], ptr[i + 1]):
+            v = a[src[jj]]
+            c = col[jj]
+            for k in range(m):
+                acc[k] += v * B[c, k]
+        for k in range(m):
+            out[dst[t * m + k]] = acc[k]
+
+
+@njit(cache=True)
+def _rigid_rows(r, B, row0, col0):
+    """B[row0 + 3 i + a, col0:col0 + 6] = [I | -[r_i]x] row a, the entries of
+    :func:`~.rigid.rigid_block` (the skew part negated: its diagonal -0.0), for r (k, 3) [m]."""
+    for i in range(r.shape[0]):
+        x, y, z = r[i, 0], r[i, 1], r[i, 2]
+        q = row0 + 3 * i
+        for a in range(3):
+            for c in range(3):
+                B[q + a, col0 + c] = 1.0 if a == c else 0.0
+        B[q, col0 + 3], B[q, col0 + 4], B[q, col0 + 5] = -0.0, -(-z), -y
+        B[q + 1, col0 + 3], B[q + 1, col0 + 4], B[q + 1, col0 + 5] = -z, -0.0, -(-x)
+        B[q + 2, col0 + 3], B[q + 2, col0 + 4], B[q + 2, col0 + 5] = -(-y), -x, -0.0
+
+
+@njit(cache=True)
+def _skew_into(v, S):
+    """S (k, 3, 3) = [v_i]x for v (k, 3): :func:`~.rigid.skew`'s entries (its zeros +0.0)."""
+    for i in range(v.shape[0]):
+        x, y, z = v[i, 0], v[i, 1], v[i, 2]
+        S[i, 0, 0], S[i, 0, 1], S[i, 0, 2] = 0.0, -z, y
+        S[i, 1, 0], S[i, 1, 1], S[i, 1, 2] = z, 0.0, -x
+        S[i, 2, 0], S[i, 2, 1], S[i, 2, 2] = -y, x, 0.0
+
+
+@njit(cache=True)
+def _rigid_geometric(g, r, G, q0):
+    """G[q0:q0 + 3, q0:q0 + 3] = sum_k [g_k]x [r_k]x for g, r (k, 3) (nodal residual [N], offsets
+    [m]): the sums of ``np.einsum("kij,kjl->il", skew(g), skew(r))`` in its order, from 0.0 over
+    the nodes k and, inside, j (every product, the skews' zeros included)."""
+    k = g.shape[0]
+    Sg = np.empty((k, 3, 3))
+    Sr = np.empty((k, 3, 3))
+    _skew_into(g, Sg)
+    _skew_into(r, Sr)
+    for i in range(3):
+        for m in range(3):
+            acc = 0.0
+            for p in range(k):
+                for j in range(3):
+                    acc += Sg[p, i, j] * Sr[p, j, m]
+            G[q0 + i, q0 + m] = acc
