@@ -169,7 +169,9 @@ def test_same_ints_and_gather_are_array_equal_and_fancy_indexing():
     x[3] = -0.0
     src = rng.permutation(500)[:300].astype(np.int64)
     dst = rng.permutation(400)[:300].astype(np.int64)
+    full = np.full(500, -1, np.int64)
+    full[src] = dst
     out, ref = np.full(400, 7.0), np.full(400, 7.0)
-    FK._gather(out, dst, x, src)
+    FK._gather(out, full, x)
     ref[dst] = x[src]
     assert same_bits(out, ref)

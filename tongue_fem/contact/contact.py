@@ -115,6 +115,16 @@ class Contact(Component):
     def new_memory(self, model) -> ContactMemory:
         return ContactMemory([PairMemory(p) for p in self.pairs])
 
+    def query_at(self, i, x, st):
+        """Pair i's last query (memory ``st``) if it was made at x[nodes] exactly (the same bits,
+        signed zeros included), else None: the query this component's forces and tangent used at
+        x, read without a search and without touching the search cache."""
+        xs = st.cache_x
+        if xs is None or st.cache_q is None or xs.shape != (self.pairs[i].n_nodes, 3):
+            return None
+        now = np.ascontiguousarray(x[self.pairs[i].nodes], np.float64)
+        return st.cache_q if np.array_equal(now.view(np.int64), np.ascontiguousarray(xs).view(np.int64)) else None
+
     # ------------------------------------------------------------ stiffness
     def _stiffness(self, model, control, i, st=None) -> np.ndarray:
         """(k,) normal stiffness [N/m] of pair i for ``control`` (passive if None); recorded as the
@@ -155,16 +165,6 @@ class Contact(Component):
         q = self.pairs[i].target.query(xs, cache=st.search)
         st.cache_x, st.cache_q = xs, q
         return xs, q
-
-    def query_at(self, i, x, st):
-        """Pair i's last query (memory ``st``) if it was made at x[nodes] exactly (the same bits,
-        signed zeros included), else None: the query this component's forces and tangent used at
-        x, read without a search and without touching the search cache."""
-        xs = st.cache_x
-        if xs is None or st.cache_q is None or xs.shape != (self.pairs[i].n_nodes, 3):
-            return None
-        now = np.ascontiguousarray(x[self.pairs[i].nodes], np.float64)
-        return st.cache_q if np.array_equal(now.view(np.int64), np.ascontiguousarray(xs).view(np.int64)) else None
 
     def _normal(self, q, k, st):
         act = q.status == 1

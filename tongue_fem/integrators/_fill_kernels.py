@@ -39,20 +39,28 @@ def _add_at(data, pos, vals):
 
 
 @njit(cache=True)
-def _finish_nodal(data, upos, inv, w, ck, diag, mass3, sd, k0pos, k0vals, c0):
-    """The rest of A = cm M + cc C + ck (Ke + Kc) on P after the element blocks, in place on data
-    (nnz_P,) [N/m]. NumPy's (with s = np.bincount(kpos, weights=w, minlength=nnz_P))
+def _nodal_fill(data, rest0, pos0, vals0, upos, inv, w, ck, diag, mass3, sd, k0pos, k0vals, c0):
+    """A = cm M + cc C + ck (Ke + Kc) on P, in place on data (nnz_P,) [N/m]. NumPy's (with
+    s = np.bincount(kpos, weights=w, minlength=nnz_P))
 
-        data += s; data *= ck; data[diag] += mass3 * sd; data[k0pos] += c0 * k0vals
+        data = zeros; data[pos0] += vals0; data += s; data *= ck; data[diag] += mass3 * sd;
+        data[k0pos] += c0 * k0vals
 
-    upos (u,) int64: the distinct positions of the component triplets (sorted), inv (t,) int64:
-    each triplet's index in upos, w (t,) [N/m] their values; bincount sums each position's weights
-    from 0.0 in input order, and so does the loop here. On a position no triplet names s is 0.0 and
-    data + 0.0 is data, bit for bit: data is a sum begun at +0.0 (the blocks added to np.zeros), never
-    -0.0, the one value that + 0.0 changes. ck = 1.0 skips the product (x * 1.0 = x exactly).
-    diag (3n,) int64, mass3 (3n,) [kg], sd = cm + cc alpha; k0pos (k,) int64, k0vals (k,) [N/m],
-    c0 = cc beta (k = 0: no K0 term).
+    Here data arrives uninitialised: its entries outside pos0 (rest0, int64) are set to 0.0 and
+    those at pos0 (distinct, int64) to 0.0 + vals0 (the first element block's values [N/m]). With
+    more blocks the caller passes data = their NumPy sum (zeros, then :func:`_add_at` per block) and
+    rest0, pos0 empty. upos (u,) int64: the distinct positions of the component triplets
+    (sorted), inv (t,) int64: each triplet's index in upos, w (t,) [N/m] their values; bincount
+    sums each position's weights from 0.0 in input order, and so does the loop here. On a position
+    no triplet names s is 0.0 and data + 0.0 is data, bit for bit: data is a sum begun at +0.0,
+    never -0.0, the one value that + 0.0 changes. ck = 1.0 skips the product (x * 1.0 = x
+    exactly). diag (3n,) int64, mass3 (3n,) [kg], sd = cm + cc alpha; k0pos (k,) int64, k0vals
+    (k,) [N/m], c0 = cc beta (k = 0: no K0 term).
     """
+    for j in range(rest0.shape[0]):
+        data[rest0[j]] = 0.0
+    for p in range(pos0.shape[0]):
+        data[pos0[p]] = 0.0 + vals0[p]
     nu = upos.shape[0]
     if w.shape[0] > 0:
         s = np.zeros(nu)
@@ -70,10 +78,13 @@ def _finish_nodal(data, upos, inv, w, ck, diag, mass3, sd, k0pos, k0vals, c0):
 
 
 @njit(cache=True)
-def _gather(out, dst, a, src):
-    """out[dst] = a[src] (J's free-free entries: T is the identity there)."""
-    for p in range(src.shape[0]):
-        out[dst[p]] = a[src[p]]
+def _gather(out, dst, a):
+    """out[dst[j]] = a[j] where dst[j] >= 0 (dst (nnz_P,) int64: each entry of P's place in J,
+    -1 for none): J's free-free entries, T being the identity there (NumPy: out[d] = a[s])."""
+    for j in range(dst.shape[0]):
+        d = dst[j]
+        if d >= 0:
+            out[d] = a[j]
 
 
 @njit(cache=True)
@@ -138,3 +149,23 @@ def _rigid_geometric(g, r, G, q0):
                 for j in range(3):
                     acc += Sg[p, i, j] * Sr[p, j, m]
             G[q0 + i, q0 + m] = acc
+
+
+@njit(cache=True)
+def _rigid_body(r, g, B, row0, col0, G, q0):
+    """One rigid region's B rows (:func:`_rigid_rows`) and geometric block (:func:`_rigid_geometric`)."""
+    _rigid_rows(r, B, row0, col0)
+    _rigid_geometric(g, r, G, q0)
+
+
+@njit(cache=True)
+def _restrict_fill(data, a, dst_ff, B, yp, yc, ys, y_free, dst_fr, zp, zc, zs, z_all, dst_rf, y_rigid, Yrr):
+    """J's values (nnz_J,) from A's on P (a, (nnz_P,)): the free-free gather (:func:`_gather`),
+    then with rigid columns (B (n_R, m), m > 0) Y's free rows and Z into J and Y's rigid rows into
+    Yrr (n_R * m,) (:func:`_rows_times`; (yp, yc, ys), (zp, zc, zs) the sub-matrices' CSR with
+    their gather maps, y_free, z_all, y_rigid the rows, dst_fr, dst_rf J's places)."""
+    _gather(data, dst_ff, a)
+    if B.shape[1] > 0:
+        _rows_times(yp, yc, ys, a, B, y_free, dst_fr, data)
+        _rows_times(zp, zc, zs, a, B, z_all, dst_rf, data)
+        _rows_times(yp, yc, ys, a, B, y_rigid, np.arange(y_rigid.shape[0] * B.shape[1]), Yrr)

@@ -119,7 +119,11 @@ class NewtonMatrix:
         o1, o2, o3 = len(ff_r), len(ff_r) + len(fr_r), len(ff_r) + len(fr_r) + len(rf_r)
         self._dst_ff, self._dst_fr, self._dst_rf, self._dst_rr = pos[:o1], pos[o1:o2], pos[o2:o3], pos[o3:]
         self._z_all = np.arange(len(zc), dtype=np.int64)
-        self._rr_dst = np.arange(len(self._y_rigid_local) * nrg, dtype=np.int64)
+        self._ff_map = np.full(len(P), -1, np.int64)  # each entry of P's place in J (free-free), or -1
+        self._ff_map[self._src_ff] = self._dst_ff
+        # the entries of P outside the first block's (zeroed by the kernel; the block's written over)
+        self._rest0 = (np.flatnonzero(~np.isin(np.arange(len(P)), self._blocks[0][2])) if self._blocks
+                       else np.arange(len(P), dtype=np.int64))
         # the kernels add at distinct positions, as NumPy's data[pos] += v does (a repeated position
         # would be added once there): checked, else nodal_values keeps the NumPy expressions
         self._distinct = all(len(unique(p)) == len(p) for _, _, p in self._blocks) and (
@@ -161,15 +165,21 @@ class NewtonMatrix:
         if not self._distinct or any(K.data.dtype != np.float64 for K in block_mats) or (
                 self.damping.K0 is not None and self.damping.K0.data.dtype != np.float64):
             return self._nodal_values_numpy(block_mats, kk, kc_vals, cm, cc, ck)
-        data = np.zeros(len(self._P))
-        for K, (_, _, pos) in zip(block_mats, self._blocks):
-            FK._add_at(data, pos, K.data)
+        if len(block_mats) == 1:  # the kernel zeroes data outside the block and writes 0.0 + K.data in it
+            data = np.empty(len(self._P))
+            rest0, pos0, vals0 = self._rest0, self._blocks[0][2], block_mats[0].data
+        else:
+            data = np.zeros(len(self._P))
+            for K, (_, _, pos) in zip(block_mats, self._blocks):
+                FK._add_at(data, pos, K.data)
+            rest0 = pos0 = self._none
+            vals0 = self._no_vals
         dm = self.damping
         k0 = dm.K0 is not None and cc != 0
-        FK._finish_nodal(data, self._kc_keys[2], self._kc_keys[3], np.ascontiguousarray(kc_vals, np.float64),
-                         float(ck), self._diag, dm.mass3, float(cm + cc * dm.alpha),
-                         self._k0 if k0 else self._none, dm.K0.data if k0 else self._no_vals,
-                         float(cc * dm.beta) if k0 else 0.0)
+        FK._nodal_fill(data, rest0, pos0, vals0, self._kc_keys[2], self._kc_keys[3],
+                       np.ascontiguousarray(kc_vals, np.float64), float(ck), self._diag, dm.mass3,
+                       float(cm + cc * dm.alpha), self._k0 if k0 else self._none,
+                       dm.K0.data if k0 else self._no_vals, float(cc * dm.beta) if k0 else 0.0)
         return data
 
     _none = np.zeros(0, np.int64)
@@ -208,23 +218,21 @@ class NewtonMatrix:
         d = self.dofs
         a = np.ascontiguousarray(a, np.float64)
         data = np.empty(len(self._jidx))
-        FK._gather(data, self._dst_ff, a, self._src_ff)
-        if self._nrg:
-            # Y = A[rows_y, R] B and Z = A[R, cols_z]^T B as SciPy's sparse-dense products sum them
-            # (FK._rows_times), written into J; the rigid block B^T Y_RR + G by NumPy as before
-            B = np.zeros((self._nr, self._nrg))
-            G = np.zeros((self._nrg, self._nrg))
-            k0 = 0
-            for b, c0, rb, _, r in d._rigid(state):
-                FK._rigid_rows(np.ascontiguousarray(r, np.float64), B, k0, 6 * b)
-                FK._rigid_geometric(np.ascontiguousarray(nodal[rb.nodes], np.float64),
-                                    np.ascontiguousarray(r, np.float64), G, 6 * b + 3)
-                k0 += 3 * len(r)
-            (yp, yc, ys), (zp, zc, zs) = self._ycol, self._zcol
-            FK._rows_times(yp, yc, ys, a, B, self._y_free_local, self._dst_fr, data)
-            FK._rows_times(zp, zc, zs, a, B, self._z_all, self._dst_rf, data)
-            Yrr = np.empty((len(self._y_rigid_local), self._nrg))
-            FK._rows_times(yp, yc, ys, a, B, self._y_rigid_local, self._rr_dst, Yrr.reshape(-1))
+        nr, m = self._nr, self._nrg
+        # Y = A[rows_y, R] B and Z = A[R, cols_z]^T B as SciPy's sparse-dense products sum them,
+        # written into J; the rigid block B^T Y_RR + G by NumPy's product as before
+        B = np.zeros((nr, m))
+        G = np.zeros((m, m))
+        k0 = 0
+        for b, c0, rb, _, r in d._rigid(state):
+            FK._rigid_body(np.ascontiguousarray(r, np.float64), np.ascontiguousarray(nodal[rb.nodes], np.float64),
+                           B, k0, 6 * b, G, 6 * b + 3)
+            k0 += 3 * len(r)
+        Yrr = np.empty((len(self._y_rigid_local), m))
+        (yp, yc, ys), (zp, zc, zs) = self._ycol, self._zcol
+        FK._restrict_fill(data, a, self._ff_map, B, yp, yc, ys, self._y_free_local, self._dst_fr,
+                          zp, zc, zs, self._z_all, self._dst_rf, self._y_rigid_local, Yrr.reshape(-1))
+        if m:
             data[self._dst_rr] = (B.T @ Yrr + G).ravel()
         ng = d.n_gen
         J = sp.csc_matrix((ng, ng))
