@@ -175,3 +175,17 @@ def test_same_ints_and_gather_are_array_equal_and_fancy_indexing():
     FK._gather(out, full, x)
     ref[dst] = x[src]
     assert same_bits(out, ref)
+
+
+def test_same_keys_is_array_equal_of_the_formed_keys():
+    rng = np.random.default_rng(12)
+    n = 9000
+    r = rng.integers(0, n, 20_000).astype(np.int64)
+    c = rng.integers(0, n, 20_000).astype(np.int64)
+    keys = r * n + c
+    assert FK._same_keys(r, c, n, keys.copy()) and FK._same_keys(r[:0], c[:0], n, keys[:0])
+    for where in (0, 4095, 4096, 19_999):
+        k2 = keys.copy()
+        k2[where] += 1
+        assert not FK._same_keys(r, c, n, k2) and not np.array_equal(r * n + c, k2)
+    assert not FK._same_keys(r, c, n, keys[:-1]) and not FK._same_keys(r[:-1], c, n, keys[:-1])

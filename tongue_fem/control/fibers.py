@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from ..protocols import Component
+from ._fiber_tangent import _geometric_tangent
 
 
 # --------------------------------------------------------------------------- kernels
@@ -368,24 +369,14 @@ class MuscleFibers(Component):
         """
         if self.n_segments == 0:
             return
-        T = np.asarray(control.fiber_tension, dtype=np.float64)[self.seg_fiber]
-        on = T > 0
-        if not np.any(on):
-            return
-        seg = self.seg[on]
-        d = state.x[seg[:, 1]] - state.x[seg[:, 0]]
-        L = np.linalg.norm(d, axis=1)
-        ok = L > 0
-        seg, d, L, Ts = seg[ok], d[ok], L[ok], T[on][ok]
-        nvec = d / L[:, None]
-        P = (Ts / L)[:, None, None] * (np.eye(3)[None] - nvec[:, :, None] * nvec[:, None, :])  # (ns,3,3)
-        k3 = np.arange(3)
-        for (ia, ib, sgn) in ((0, 0, 1.0), (1, 1, 1.0), (0, 1, -1.0), (1, 0, -1.0)):
-            r = (3 * seg[:, ia])[:, None, None] + k3[None, :, None] + 0 * k3[None, None, :]
-            c = (3 * seg[:, ib])[:, None, None] + 0 * k3[None, :, None] + k3[None, None, :]
-            rows.append(r.ravel().astype(np.int64))
-            cols.append(c.ravel().astype(np.int64))
-            vals.append((sgn * P).ravel())
+        m = 36 * self.n_segments
+        r, c, v = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m)
+        ns, n_on = _geometric_tangent(np.ascontiguousarray(state.x, np.float64), self.seg,
+                                np.ascontiguousarray(control.fiber_tension, np.float64), self.seg_fiber, r, c, v)
+        for q in range(4 if n_on else 0):  # the four blocks (a, a), (b, b), (a, b), (b, a), one array each
+            rows.append(r[9 * ns * q:9 * ns * (q + 1)])
+            cols.append(c[9 * ns * q:9 * ns * (q + 1)])
+            vals.append(v[9 * ns * q:9 * ns * (q + 1)])
 
     def summary(self, memory=None) -> dict:
         return {"n_fibers": self.n_fibers, "n_segments": self.n_segments, "n_muscles": self.n_muscles}

@@ -183,7 +183,7 @@ class EquilibriumProblem:
         Figure 5 solve before, as fibers and contact nodes switch on, at ~18 ms an analysis)."""
         model = self.model
         rows, cols, vals = self._triplets(state, ev)
-        cat = (lambda z, t: np.concatenate(z).astype(t) if z else np.zeros(0, t))  # noqa: E731
+        cat = (lambda z, t: np.concatenate(z).astype(t, copy=False) if z else np.zeros(0, t))  # noqa: E731
         blocks = [b.tangent(state.x, ev.control.element_scale[b.offset:b.offset + b.n_elements]) for b in model.blocks]
         a = self._matrix.nodal_values(blocks, cat(rows, np.int64), cat(cols, np.int64), cat(vals, np.float64),
                                       0.0, 0.0, 1.0)

@@ -26,9 +26,36 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .._sets import unique
 from ..control.lambda_model import LambdaController
+
+
+@njit(cache=True)
+def _length_tangent(k, pair_fiber, pair_i, pair_j, g, chain_node, rows, cols, vals):
+    """COO triplets of sum_i k_i g_i g_i^T; returns how many were written.
+
+    k (n_fibers,) [N/m]; pair_fiber, pair_i, pair_j (n_pairs,) int64: every ordered pair of chain
+    positions of one fiber; g (n_chain, 3) [-]; chain_node (n_chain,) int64; rows, cols (9 n_pairs,)
+    int64, vals (9 n_pairs,) [N/m] filled from the start. Per pair with k > 0 (in pair order) the
+    3 x 3 block row-major, entry (a, b) = (k g[i, a]) g[j, b] at (3 node_i + a, 3 node_j + b): the
+    order and bits of the former NumPy expression kk[:, None, None] * g[pi][:, :, None] * g[pj][:, None, :]."""
+    t = 0
+    for q in range(pair_i.shape[0]):
+        kq = k[pair_fiber[q]]
+        if not kq > 0:
+            continue
+        i, j = pair_i[q], pair_j[q]
+        ri, cj = 3 * chain_node[i], 3 * chain_node[j]
+        for a in range(3):
+            ka = kq * g[i, a]
+            for b in range(3):
+                rows[t] = ri + a
+                cols[t] = cj + b
+                vals[t] = ka * g[j, b]
+                t += 1
+    return t
 
 
 @dataclass
@@ -161,18 +188,16 @@ class SteadyFibers:
     def add_tangent(self, fs: FiberState, rows: list, cols: list, vals: list) -> None:
         """Append COO triplets of sum_i k_i g_i g_i^T (dof 3 i + a): the length stiffness of the
         steady-state tensions (the geometric part is the fibers component's)."""
-        on = fs.k[self.pair_fiber] > 0
-        if not np.any(on):
-            return
-        pi, pj = self.pair_i[on], self.pair_j[on]
-        kk = fs.k[self.pair_fiber[on]]
-        blk = kk[:, None, None] * fs.g[pi][:, :, None] * fs.g[pj][:, None, :]
-        a = np.arange(3)
-        r = 3 * self.chain_node[pi][:, None, None] + a[None, :, None] + 0 * a[None, None, :]
-        c = 3 * self.chain_node[pj][:, None, None] + 0 * a[None, :, None] + a[None, None, :]
-        rows.append(r.ravel())
-        cols.append(c.ravel())
-        vals.append(blk.ravel())
+        n = len(self.pair_i)
+        r = np.empty(9 * n, np.int64)
+        c = np.empty(9 * n, np.int64)
+        v = np.empty(9 * n)
+        t = _length_tangent(np.ascontiguousarray(fs.k, np.float64), self.pair_fiber, self.pair_i, self.pair_j,
+                            np.ascontiguousarray(fs.g, np.float64), self.chain_node, r, c, v)
+        if t:
+            rows.append(r[:t])
+            cols.append(c[:t])
+            vals.append(v[:t])
 
     def tension_command_derivative(self, fs: FiberState) -> np.ndarray:
         """dT_i/dp_m(i) (n_fibers,) [N]: -k_i lambda_i / p_m (0 for direct activation, whose

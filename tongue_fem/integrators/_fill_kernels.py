@@ -31,6 +31,22 @@ def _same_ints(a, b):
 
 
 @njit(cache=True)
+def _same_keys(rows, cols, n, keys):
+    """np.array_equal(rows * n + cols, keys) for int64 arrays, without forming the keys (chunks
+    of 4096 as in :func:`_same_ints`)."""
+    m = rows.shape[0]
+    if cols.shape[0] != m or keys.shape[0] != m:
+        return False
+    for s in range(0, m, 4096):
+        differ = False
+        for i in range(s, min(m, s + 4096)):
+            differ |= rows[i] * n + cols[i] != keys[i]
+        if differ:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _add_at(data, pos, vals):
     """data[pos] += vals for distinct positions pos (int64, (k,)); data (nnz_P,), vals (k,) [N/m]:
     NumPy's ``data[pos] += vals`` (a gather, an add and a scatter: one add per entry)."""

@@ -149,12 +149,13 @@ class NewtonMatrix:
         (cc beta) K0.data`` (:func:`_nodal_values_numpy`), bit for bit, filled by the kernels of
         :mod:`._fill_kernels`."""
         n3 = self.n3
-        kk = kc_rows.astype(np.int64) * n3 + kc_cols.astype(np.int64)
+        kr, kc = kc_rows.astype(np.int64, copy=False), kc_cols.astype(np.int64, copy=False)
         if self._P is None or len(self._blocks) != len(block_mats) or any(
                 not (FK._same_ints(K.indptr, p) and FK._same_ints(K.indices, i))
                 for K, (p, i, _) in zip(block_mats, self._blocks)):
-            self._build(block_mats, kk)
-        if self._kc_keys is None or not FK._same_ints(kk, self._kc_keys[0]):
+            self._build(block_mats, kr * n3 + kc)
+        if self._kc_keys is None or not FK._same_keys(kr, kc, n3, self._kc_keys[0]):
+            kk = kr * n3 + kc
             pos = _positions(self._P, self._row_ptr, n3, kk)
             if np.any(pos < 0):  # entries outside the pattern: grow it once
                 self._extra = np.union1d(self._extra, kk)
@@ -164,7 +165,7 @@ class NewtonMatrix:
             self._kc_keys = (kk, pos, upos.astype(np.int64), inv.astype(np.int64).ravel())
         if not self._distinct or any(K.data.dtype != np.float64 for K in block_mats) or (
                 self.damping.K0 is not None and self.damping.K0.data.dtype != np.float64):
-            return self._nodal_values_numpy(block_mats, kk, kc_vals, cm, cc, ck)
+            return self._nodal_values_numpy(block_mats, self._kc_keys[0], kc_vals, cm, cc, ck)
         if len(block_mats) == 1:  # the kernel zeroes data outside the block and writes 0.0 + K.data in it
             data = np.empty(len(self._P))
             rest0, pos0, vals0 = self._rest0, self._blocks[0][2], block_mats[0].data
@@ -208,7 +209,7 @@ class NewtonMatrix:
         rows, cols, vals = [], [], []
         for c in model.components:
             c.add_tangent(model, state, control, rows, cols, vals)
-        cat = (lambda z, t: np.concatenate(z).astype(t) if z else np.zeros(0, t))  # noqa: E731
+        cat = (lambda z, t: np.concatenate(z).astype(t, copy=False) if z else np.zeros(0, t))  # noqa: E731
         a = self.nodal_values(block_mats, cat(rows, np.int64), cat(cols, np.int64), cat(vals, np.float64), cm, cc, ck)
         return self.restrict(a, state, nodal)
 
