@@ -112,8 +112,9 @@ def test_newton_factorisation_key_test_agrees_with_np_allclose():
 
 
 def test_pattern_positions_kernel_matches_a_search_of_the_whole_pattern():
-    """_positions (a binary search inside each key's row) against np.searchsorted on all of P;
-    keys outside P (in an empty row, between, before and after a row's keys) give -1."""
+    """_positions (a binary search inside each key's row, the next position first for a key one
+    past the last) against np.searchsorted on all of P; keys outside P (in an empty row, between,
+    before and after a row's keys, one past a row's last) give -1."""
     from tongue_fem.integrators._pattern_kernels import _positions
 
     rng = np.random.default_rng(3)
@@ -121,9 +122,26 @@ def test_pattern_positions_kernel_matches_a_search_of_the_whole_pattern():
     P = np.unique(rng.integers(0, n * n, 300)).astype(np.int64)
     P = P[(P // n) != 7]  # row 7 empty
     row_ptr = np.searchsorted(P, np.arange(n + 1, dtype=np.int64) * n)
-    keys = np.concatenate([P[rng.permutation(len(P))[:120]], rng.integers(0, n * n, 200), [7 * n + 3, 0, n * n - 1]])
+    runs = np.concatenate([P[k] + np.arange(4) for k in range(0, len(P), 11)])  # consecutive keys, as 3 x 3 blocks make
+    runs = runs[runs < n * n]
+    keys = np.concatenate([P[rng.permutation(len(P))[:120]], rng.integers(0, n * n, 200), [7 * n + 3, 0, n * n - 1],
+                           runs, P[:40], P[:40] + 1, [P[5], P[5] + 1, P[5] + 2, P[5] + 3]])
     got = _positions(P, row_ptr, n, keys.astype(np.int64))
     ref = np.searchsorted(P, keys)
     found = (ref < len(P)) & (P[np.minimum(ref, len(P) - 1)] == keys)
     np.testing.assert_array_equal(got, np.where(found, ref, -1))
     assert np.any(got < 0) and np.any(got >= 0)
+    # a pattern of 3 x 3 node blocks and the row-major triplets of some blocks (and of absent ones)
+    nb = 12
+    bi, bj = np.nonzero(rng.random((nb, nb)) < 0.3)
+    a3 = np.arange(3)
+    blk = lambda i, j: ((3 * i[:, None, None] + a3[None, :, None]) * (3 * nb)  # noqa: E731
+                        + 3 * j[:, None, None] + a3[None, None, :]).ravel()
+    P3 = np.unique(blk(bi, bj)).astype(np.int64)
+    rp3 = np.searchsorted(P3, np.arange(3 * nb + 1, dtype=np.int64) * 3 * nb)
+    pick = rng.integers(0, nb, (2, 60))
+    k3 = np.concatenate([blk(bi[:25], bj[:25]), blk(pick[0], pick[1])]).astype(np.int64)
+    ref3 = np.searchsorted(P3, k3)
+    found3 = (ref3 < len(P3)) & (P3[np.minimum(ref3, len(P3) - 1)] == k3)
+    np.testing.assert_array_equal(_positions(P3, rp3, 3 * nb, k3), np.where(found3, ref3, -1))
+    assert np.any(~found3) and np.all(found3[:225])

@@ -55,7 +55,7 @@ def _add_at(data, pos, vals):
 
 
 @njit(cache=True)
-def _nodal_fill(data, rest0, pos0, vals0, upos, inv, w, ck, diag, mass3, sd, k0pos, k0vals, c0):
+def _nodal_fill(data, rest0, pos0, vals0, kpos, w, tmp, ck, diag, mass3, sd, k0pos, k0vals, c0):
     """A = cm M + cc C + ck (Ke + Kc) on P, in place on data (nnz_P,) [N/m]. NumPy's (with
     s = np.bincount(kpos, weights=w, minlength=nnz_P))
 
@@ -65,25 +65,25 @@ def _nodal_fill(data, rest0, pos0, vals0, upos, inv, w, ck, diag, mass3, sd, k0p
     Here data arrives uninitialised: its entries outside pos0 (rest0, int64) are set to 0.0 and
     those at pos0 (distinct, int64) to 0.0 + vals0 (the first element block's values [N/m]). With
     more blocks the caller passes data = their NumPy sum (zeros, then :func:`_add_at` per block) and
-    rest0, pos0 empty. upos (u,) int64: the distinct positions of the component triplets
-    (sorted), inv (t,) int64: each triplet's index in upos, w (t,) [N/m] their values; bincount
-    sums each position's weights from 0.0 in input order, and so does the loop here. On a position
-    no triplet names s is 0.0 and data + 0.0 is data, bit for bit: data is a sum begun at +0.0,
-    never -0.0, the one value that + 0.0 changes. ck = 1.0 skips the product (x * 1.0 = x
-    exactly). diag (3n,) int64, mass3 (3n,) [kg], sd = cm + cc alpha; k0pos (k,) int64, k0vals
-    (k,) [N/m], c0 = cc beta (k = 0: no K0 term).
+    rest0, pos0 empty. kpos (t,) int64: the component triplets' positions in P, w (t,) [N/m] their
+    values; tmp (nnz_P,) all +0.0 (a kept scratch, left all +0.0 again): bincount's sums, each
+    position's weights added from 0.0 in input order. Each sum is added to data at the first
+    triplet naming its position; a later one adds the reset 0.0, and data + 0.0 is data bit for
+    bit, as on every position no triplet names: data is a sum begun at +0.0 (and then with a sum
+    begun at +0.0), never -0.0, the one value that + 0.0 changes. ck = 1.0 skips the product
+    (x * 1.0 = x exactly). diag (3n,) int64, mass3 (3n,) [kg], sd = cm + cc alpha; k0pos (k,)
+    int64, k0vals (k,) [N/m], c0 = cc beta (k = 0: no K0 term).
     """
     for j in range(rest0.shape[0]):
         data[rest0[j]] = 0.0
     for p in range(pos0.shape[0]):
         data[pos0[p]] = 0.0 + vals0[p]
-    nu = upos.shape[0]
-    if w.shape[0] > 0:
-        s = np.zeros(nu)
-        for q in range(w.shape[0]):
-            s[inv[q]] += w[q]
-        for u in range(nu):
-            data[upos[u]] += s[u]
+    for q in range(w.shape[0]):
+        tmp[kpos[q]] += w[q]
+    for q in range(w.shape[0]):
+        j = kpos[q]
+        data[j] += tmp[j]
+        tmp[j] = 0.0
     if ck != 1.0:
         for j in range(data.shape[0]):
             data[j] *= ck

@@ -10,19 +10,26 @@ from numba import njit
 def _positions(P, row_ptr, n, keys):
     """The position in the sorted pattern keys P (row * n + col, int64) of each key, or -1 where
     a key is not in P: a binary search inside the key's row, P[row_ptr[r]:row_ptr[r + 1]]
-    (row_ptr (n + 1,): where each row's keys start), instead of one over the whole pattern."""
+    (row_ptr (n + 1,): where each row's keys start), instead of one over the whole pattern; a key
+    one past the previous one found is looked for first at the next position (a 3 x 3 block's
+    row of triplets: two of its three keys without a search)."""
     out = np.empty(len(keys), np.int64)
+    prev, pkey = -1, -2
     for q in range(len(keys)):
         key = keys[q]
-        r = key // n
-        lo, hi = row_ptr[r], row_ptr[r + 1]
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if P[mid] < key:
-                lo = mid + 1
-            else:
-                hi = mid
-        out[q] = lo if lo < row_ptr[r + 1] and P[lo] == key else -1
+        if prev >= 0 and key == pkey + 1 and prev + 1 < P.shape[0] and P[prev + 1] == key:
+            out[q] = prev + 1
+        else:
+            r = key // n
+            lo, hi = row_ptr[r], row_ptr[r + 1]
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                if P[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            out[q] = lo if lo < row_ptr[r + 1] and P[lo] == key else -1
+        prev, pkey = out[q], key
     return out
 
 

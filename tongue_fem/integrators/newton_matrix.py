@@ -72,6 +72,7 @@ class NewtonMatrix:
         self._diag = np.searchsorted(P, np.arange(n3, dtype=np.int64) * (n3 + 1))
         self._k0 = np.searchsorted(P, _keys(K0.indptr, K0.indices, n3)) if K0 is not None else None
         self._kc_keys = None
+        self._sums = np.zeros(len(P))  # nodal_values' scratch of the triplets' sums (kept all +0.0)
         rows, cols = P // n3, P % n3
         # generalised index of each nodal dof: free -> its place; rigid -> -1; held/prescribed -> -2
         gi = np.full(n3, -2, np.int64)
@@ -122,12 +123,14 @@ class NewtonMatrix:
         self._ff_map = np.full(len(P), -1, np.int64)  # each entry of P's place in J (free-free), or -1
         self._ff_map[self._src_ff] = self._dst_ff
         # the entries of P outside the first block's (zeroed by the kernel; the block's written over)
-        self._rest0 = (np.flatnonzero(~np.isin(np.arange(len(P)), self._blocks[0][2])) if self._blocks
-                       else np.arange(len(P), dtype=np.int64))
+        outside = np.ones(len(P), bool)
+        if self._blocks:
+            outside[self._blocks[0][2]] = False
+        self._rest0 = np.flatnonzero(outside)
         # the kernels add at distinct positions, as NumPy's data[pos] += v does (a repeated position
         # would be added once there): checked, else nodal_values keeps the NumPy expressions
-        self._distinct = all(len(unique(p)) == len(p) for _, _, p in self._blocks) and (
-            self._k0 is None or len(unique(self._k0)) == len(self._k0))
+        distinct = (lambda p: bool(np.all(p[1:] > p[:-1])) or len(unique(p)) == len(p))  # noqa: E731
+        self._distinct = all(distinct(p) for _, _, p in self._blocks) and (self._k0 is None or distinct(self._k0))
         self.rebuilds += 1
 
     def _sub(self, src, r, c):
@@ -161,8 +164,7 @@ class NewtonMatrix:
                 self._extra = np.union1d(self._extra, kk)
                 self._build(block_mats, kk)
                 pos = _positions(self._P, self._row_ptr, n3, kk)
-            upos, inv = np.unique(pos, return_inverse=True)
-            self._kc_keys = (kk, pos, upos.astype(np.int64), inv.astype(np.int64).ravel())
+            self._kc_keys = (kk, pos)
         if not self._distinct or any(K.data.dtype != np.float64 for K in block_mats) or (
                 self.damping.K0 is not None and self.damping.K0.data.dtype != np.float64):
             return self._nodal_values_numpy(block_mats, self._kc_keys[0], kc_vals, cm, cc, ck)
@@ -177,8 +179,8 @@ class NewtonMatrix:
             vals0 = self._no_vals
         dm = self.damping
         k0 = dm.K0 is not None and cc != 0
-        FK._nodal_fill(data, rest0, pos0, vals0, self._kc_keys[2], self._kc_keys[3],
-                       np.ascontiguousarray(kc_vals, np.float64), float(ck), self._diag, dm.mass3,
+        FK._nodal_fill(data, rest0, pos0, vals0, self._kc_keys[1], np.ascontiguousarray(kc_vals, np.float64),
+                       self._sums, float(ck), self._diag, dm.mass3,
                        float(cm + cc * dm.alpha), self._k0 if k0 else self._none,
                        dm.K0.data if k0 else self._no_vals, float(cc * dm.beta) if k0 else 0.0)
         return data
