@@ -1,8 +1,10 @@
-"""The springs' tangent kernel (loads/springs.py, _spring_tangent) and the contact curvature's
-reuse of the contact component's query (equilibrium/contact_curvature.py, Contact.query_at) give
-the triplets of the per-spring NumPy code and of a fresh target query, bit for bit, on the
-built-in tongue: the Figure 5 upright scene's hyoid springs; the coarse Figure 3 supine scene's
-contact at its equilibrium, where a node presses on a palate edge (the curvature term is made).
+"""The springs' tangent kernel (loads/springs.py, _spring_tangent) and the reuse of the contact
+component's query (Contact.query_at) by the contact curvature (equilibrium/contact_curvature.py)
+and the activation coupling's contact terms (Stiffening.pressing) give the triplets and terms of
+the per-spring NumPy code and of a fresh target query, bit for bit, on the
+built-in tongue: the Figure 5 upright scene's hyoid springs and, with multipliers of 0.5 N, its
+pressing contact; the coarse Figure 3 supine scene's contact at its equilibrium, where a node
+presses on a palate edge (the curvature term is made).
 
 Threshold (written before the runs): the same triplets in the same order, their float64 bit
 patterns equal (signed zeros included) and np.array_equal.
@@ -127,3 +129,30 @@ def test_curvature_tangent_with_the_contact_query_is_the_fresh_query_one(supine,
         flat[zero[0]] = -flat[zero[0]]
         st.x[ct.pairs[0].nodes] = flat.reshape(-1, 3)
         assert ct.query_at(0, st.x, mem.pairs[0]) is None
+
+
+def test_stiffening_pressing_with_the_contact_query_is_the_fresh_query_one(tongue, monkeypatch):
+    """Stiffening.pressing (the contact terms of the activation coupling) with query_at: the masks,
+    nodes, gaps and normals of a fresh target query, bit for bit."""
+    m, eq_state = tongue
+    P = EquilibriumProblem(m)
+    assert P.stiffening is not None and P.stiffening.contact is not None
+    state = m.initial_state()  # the equilibrium's positions, a run memory of its own
+    state.x[:] = eq_state.x
+    state.rigid = [r.copy() for r in eq_state.rigid]
+    for pm in m.component("contact").entry(state).pairs:
+        pm.lam[:] = 0.5  # [N]: nodes near the targets press
+    ev = P.evaluate(state, P.commands_at(np.inf))
+    ct = m.component("contact")
+    assert all(ct.query_at(i, state.x, st) is not None for i, st in enumerate(ct.entry(state).pairs))
+    got = P.stiffening.pressing(state, ev.control)
+    from tongue_fem.contact.contact import Contact
+
+    monkeypatch.setattr(Contact, "query_at", lambda self, i, x, st: None)
+    ref = P.stiffening.pressing(state, ev.control)
+    assert len(got) == len(ref) and any(t is not None and t[0].any() for t in ref)
+    for g, r in zip(got, ref):
+        assert (g is None) == (r is None)
+        if g is not None:
+            for a, b in zip(g, r):
+                assert same_bits(a, b)

@@ -122,7 +122,10 @@ class Stiffening:
                 out.append(None)
                 continue
             k = ct.penalty.stiffness(model, control, i)
-            q = pair.target.query(state.x[pair.nodes])
+            # the contact component's query at this state if it made one (a fresh query's bits)
+            q = ct.query_at(i, state.x, mem.pairs[i])
+            if q is None:
+                q = pair.target.query(state.x[pair.nodes])
             act = q.status == 1
             lam = mem.pairs[i].lam
             p = np.where(act, lam - k * np.where(act, q.gap, 0.0), 0.0)
