@@ -143,7 +143,7 @@ class NewtonMatrix:
 
     # ------------------------------------------------------------ assembly
     def nodal_values(self, block_mats, kc_rows, kc_cols, kc_vals, cm, cc, ck) -> np.ndarray:
-        """A = cm M + cc C + ck (Ke + Kc) on the kept pattern P: its values (nnz_P,) [N/m, kg/s^2].
+        """A = cm M + cc C + ck (Ke + Kc) on the kept pattern P: its values (nnz_P,) [N/m].
 
         block_mats: the element blocks' tangents (CSR, (3n, 3n)); kc_rows, kc_cols (t,) int64,
         kc_vals (t,) [N/m]: the components' COO triplets; cm, cc, ck the coefficients. The values
