@@ -54,8 +54,25 @@ def _inputs(m, P, state):
     return ev, blocks, cat(rows).astype(np.int64), cat(cols).astype(np.int64), cat(vals).astype(np.float64)
 
 
+def geometric_in_order(g, r):
+    """sum_k [g_k]x [r_k]x from 0.0 over the nodes k and, inside, j: the order np.einsum("kij,kjl->il")
+    took on the machine this round was measured on (bitwise, every count of the test below); NumPy's
+    einsum may take another on other SIMD widths, so the references use this loop instead."""
+    Sg, Sr = skew(g), skew(r)
+    G = np.empty((3, 3))
+    for i in range(3):
+        for m in range(3):
+            acc = 0.0
+            for p in range(len(g)):
+                for j in range(3):
+                    acc += Sg[p, i, j] * Sr[p, j, m]
+            G[i, m] = acc
+    return G
+
+
 def restrict_numpy(nm, a, state, nodal):
-    """NewtonMatrix.restrict's values before the kernels (its former body, verbatim)."""
+    """NewtonMatrix.restrict's values before the kernels (its former body, verbatim but for the
+    geometric block's einsum, written as :func:`geometric_in_order`)."""
     d = nm.dofs
     vals = [a[nm._src_ff]]
     if nm._nrg:
@@ -65,7 +82,7 @@ def restrict_numpy(nm, a, state, nodal):
         for b, c0, rb, _, r in d._rigid(state):
             k = 3 * len(r)
             B[k0:k0 + k, 6 * b:6 * b + 6] = rigid_block(r).reshape(k, 6)
-            G[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] = np.einsum("kij,kjl->il", skew(nodal[rb.nodes]), skew(r))
+            G[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] = geometric_in_order(nodal[rb.nodes], r)
             k0 += k
         (yp, yc, ys), (zp, zc, zs) = nm._ycol, nm._zcol
         Y = sp.csr_matrix((a[ys], yc, yp), shape=(len(yp) - 1, nm._nr)) @ B
@@ -139,9 +156,10 @@ def test_rows_times_is_scipys_sparse_times_dense(tongue):
 
 
 def test_rigid_block_and_geometric_kernels_are_rigid_block_and_the_einsum():
-    """_rigid_rows = rigid_block (its -0.0 included); _rigid_geometric = np.einsum("kij,kjl->il",
-    skew(g), skew(r)) for node counts 1 to 2000 (another summation order differs in a few
-    entries of most of these)."""
+    """_rigid_rows = rigid_block (its -0.0 included); _rigid_geometric = the sums in the order of
+    :func:`geometric_in_order` bit for bit (another summation order differs in a few entries of most
+    of these), and np.einsum("kij,kjl->il", skew(g), skew(r)) to 1e-15 of its largest entry (bitwise
+    on the round's machine; NumPy's order may depend on the SIMD width) for node counts 1 to 2000."""
     rng = np.random.default_rng(6)
     for k in (1, 2, 3, 7, 64, 189, 486, 2000):
         r = 0.02 * rng.standard_normal((k, 3))
@@ -152,7 +170,9 @@ def test_rigid_block_and_geometric_kernels_are_rigid_block_and_the_einsum():
         assert same_bits(B[5:, 8:14], rigid_block(r).reshape(3 * k, 6))
         G = np.full((9, 9), np.nan)
         FK._rigid_geometric(g, r, G, 3)
-        assert same_bits(G[3:6, 3:6], np.einsum("kij,kjl->il", skew(g), skew(r)))
+        assert same_bits(G[3:6, 3:6], geometric_in_order(g, r))
+        E = np.einsum("kij,kjl->il", skew(g), skew(r))
+        assert np.abs(G[3:6, 3:6] - E).max() <= 1e-15 * np.abs(E).max()
 
 
 def test_same_ints_and_gather_are_array_equal_and_fancy_indexing():
