@@ -110,3 +110,20 @@ def test_pair_statistics_live_in_one_array_and_old_pickles_load(tongue):
         (1e-4, 0.2, 3e-4, 0.5, 0.05)
     back = pickle.loads(pickle.dumps(loaded))
     np.testing.assert_array_equal(back.stats, loaded.stats)
+
+
+def test_a_penalty_pickled_before_the_per_node_fkn_derives_its_data_again(tongue):
+    ct = tongue.component("contact")
+    ctrl = SimpleNamespace(element_scale=np.random.default_rng(4).uniform(1.0, 18.0, tongue.n_cells))
+    ref = ct.penalty.stiffness_all(tongue, ctrl)
+    old = pickle.loads(pickle.dumps(ct.penalty)).__dict__.copy()
+    old.pop("_all")
+    for d in old["_stiff_data"]:
+        if d is not None:
+            d.pop("fkn")
+            d.pop("max_cells")
+    pen = type(ct.penalty).__new__(type(ct.penalty))
+    pen.__setstate__(old)
+    pen._stiff_model = tongue  # (the unpickled model is another object; here the same one)
+    for a, b in zip(pen.stiffness_all(tongue, ctrl), ref):
+        np.testing.assert_array_equal(a, b)

@@ -130,11 +130,6 @@ class Contact(Component):
     def _stiffness(self, model, control, i, st=None) -> np.ndarray:
         """(k,) normal stiffness [N/m] of pair i for ``control`` (passive if None); recorded as the
         run's last stiffness in the pair's memory ``st`` when given."""
-        if st is not None and control is not None and st.k is not None:
-            # the stiffness is a function of control.element_scale alone: reuse the last one
-            ks = getattr(st, "k_scale", None)
-            if ks is not None and ks.shape == control.element_scale.shape and _equal(ks, control.element_scale):
-                return st.k
         k = self.penalty.stiffness(model, control, i)
         if st is not None:
             st.k = k
@@ -146,10 +141,13 @@ class Contact(Component):
         return {p.name: self._stiffness(model, control, i).copy() for i, p in enumerate(self.pairs)}
 
     def _k_all(self, model, control, mem) -> list:
-        """[k] of every pair for ``control`` (not None): :meth:`_stiffness` of each pair, with one
-        comparison of ``control.element_scale`` while the pairs share the copy of the last one and
-        one kernel call for all pairs when it changed (the same values: k is a function of it)."""
+        """[k] of every pair: for ``control`` the run's last ones while ``control.element_scale``
+        equals the copy the pairs share (one comparison), else all pairs' from one kernel call,
+        recorded in the run memory (the same values: k is a function of it); without a control
+        each pair's :meth:`_k`."""
         sts = mem.pairs
+        if control is None:
+            return [self._k(model, i, st) for i, st in enumerate(sts)]
         ks = sts[0].k_scale if sts else None
         scale = control.element_scale
         if ks is not None and all(st.k is not None and st.k_scale is ks for st in sts):
@@ -161,27 +159,22 @@ class Contact(Component):
             st.k, st.k_scale = ki, copy
         return k
 
-    def _k(self, model, control, i, st):
-        """The stiffness for ``control``; without one, the run's last (the passive one before any)."""
-        if control is not None or st.k is None:
-            return self._stiffness(model, control, i, st)
-        return st.k
+    def _k(self, model, i, st):
+        """The run's last stiffness of pair i (the passive one before any)."""
+        return self._stiffness(model, None, i, st) if st.k is None else st.k
 
     # ------------------------------------------------------------ evaluation
     def _query(self, i, x, st):
         nodes = self.pairs[i].nodes
-        if st.cache_x is not None and st.cache_x.shape == (len(nodes), 3):
-            if (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
-                    and x.shape[0] >= self._rows_needed[i]):
-                same = CK._rows_equal(x, nodes, st.cache_x)  # x[nodes] == cache_x, without the copy
-            else:
-                same = _equal(st.cache_x, x[nodes])
-            if same:
+        kept = st.cache_x is not None and st.cache_x.shape == (len(nodes), 3)
+        plain = (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
+                 and x.shape[0] >= self._rows_needed[i])  # the kernels below read x as it is
+        if kept:
+            # x[nodes] == cache_x (without the copy when x is plain)
+            if CK._rows_equal(x, nodes, st.cache_x) if plain else _equal(st.cache_x, x[nodes]):
                 return st.cache_x, st.cache_q
         target = self.pairs[i].target
-        if (isinstance(target, TriangleSurface) and st.cache_x is not None and st.cache_x.shape == (len(nodes), 3)
-                and isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
-                and x.shape[0] >= self._rows_needed[i]):
+        if kept and plain and isinstance(target, TriangleSurface):
             # the last query's arrays are the cache's: written again in place (no new arrays)
             xs = st.cache_x
             CK._gather_rows(x, nodes, xs)
@@ -226,10 +219,10 @@ class Contact(Component):
     def add_forces(self, model, state, control, f) -> None:
         """Add the contact forces [N] of every pair into f (n_nodes, 3)."""
         mem = self.entry(state)
-        ks = self._k_all(model, control, mem) if control is not None else None
+        ks = self._k_all(model, control, mem)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
-            k = ks[i] if ks is not None else self._k(model, control, i, st)
+            k = ks[i]
             xs, q = self._query(i, state.x, st)
             if pair.friction <= 0:  # the kernel of the lines below
                 CK._normal_forces(q.gap, q.normal, q.status, st.lam, k, pair.nodes, f)
@@ -258,7 +251,7 @@ class Contact(Component):
         mem = self.entry(state)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
-            k = self._k(model, None, i, st)
+            k = self._k(model, i, st)
             xs, q = self._query(i, state.x, st)
             g, p, on = self._normal(q, k, st)
             E += float(np.sum(p[on] ** 2 / (2.0 * k[on])))
@@ -274,9 +267,11 @@ class Contact(Component):
         best = 0.0
         mass = np.asarray(model.mass)
         mem = self.entry(state) if state is not None else None
+        ks = self._k_all(model, control, mem) if mem is not None and control is not None else None
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i] if mem is not None else None
-            k = self._stiffness(model, control, i, st) * max(1.0, pair.tangential_factor if pair.friction > 0 else 1.0)
+            k = ks[i] if ks is not None else self._stiffness(model, control, i, st)
+            k = k * max(1.0, pair.tangential_factor if pair.friction > 0 else 1.0)
             m = mass[pair.nodes]
             ok = m > 0
             if ok.any():
@@ -299,7 +294,7 @@ class Contact(Component):
         mem = self.entry(state)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
-            k = self._k(model, None, i, st)
+            k = self._k(model, i, st)
             xs, q = self._query(i, state.x, st)
             if pair.friction <= 0:
                 total += self._augment_kernel(model, state, mode, i, st, k, q)
@@ -406,9 +401,10 @@ class Contact(Component):
         curvature of triangle targets at edges and vertices is neglected (exact inside faces).
         """
         mem = self.entry(state)
+        ks = self._k_all(model, control, mem)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
-            k = self._k(model, control, i, st)
+            k = ks[i]
             xs, q = self._query(i, state.x, st)
             g, p, on = self._normal(q, k, st)
             idx = np.flatnonzero(on)

@@ -26,8 +26,6 @@ class PenaltyStiffness:
     pairs : list of ContactPair; follow_activation : bool, k follows ``control.element_scale``.
     """
 
-    _all = None  # (the default of one pickled before the concatenated data existed)
-
     def __init__(self, pairs, follow_activation: bool = True):
         self.pairs = pairs
         self.follow_activation = bool(follow_activation)
@@ -36,6 +34,14 @@ class PenaltyStiffness:
         self._bfaces = None
         self._bfaces_model = None
         self._all = None  # the derived pairs' data concatenated (stiffness_all)
+
+    def __setstate__(self, d):
+        # one pickled before the per-node fkn (and the concatenated data) derives its data again
+        self.__dict__.update(d)
+        if any(e is not None and "fkn" not in e for e in self._stiff_data or ()):
+            self._stiff_data = None
+        if "_all" not in d or self._stiff_data is None:
+            self._all = None
 
     def stiffness(self, model, control, i) -> np.ndarray:
         """(k,) [N/m] of pair i for ``control`` (passive if None)."""
@@ -64,9 +70,9 @@ class PenaltyStiffness:
             if not (isinstance(scale, np.ndarray) and scale.dtype == np.float64 and scale.flags.c_contiguous):
                 scale = np.ascontiguousarray(scale, dtype=np.float64)
             if len(scale) <= d["max_cell"]:
-                short = [n for n, m in zip(names, d["max_cells"]) if len(scale) <= m]
-                raise IndexError(f"contact pair {short[0]!r}: control.element_scale has {len(scale)} cells, "
-                                 f"the pair's elements reach cell {d['max_cells'][names.index(short[0])]}")
+                j = next(j for j, m in enumerate(d["max_cells"]) if len(scale) <= m)  # the first pair short of cells
+                raise IndexError(f"contact pair {names[j]!r}: control.element_scale has {len(scale)} cells, "
+                                 f"the pair's elements reach cell {d['max_cells'][j]}")
         else:
             scale = d["e_over_h"]  # not read
         # the kernel of fkn * area * (bincount(rows, e_over_h * scale[cells]) / count)
@@ -75,8 +81,7 @@ class PenaltyStiffness:
         return k
 
     def _prepare(self, model):
-        if (self._stiff_model is model and self._stiff_data is not None
-                and all(d is None or "fkn" in d for d in self._stiff_data)):  # (not one pickled before fkn)
+        if self._stiff_model is model and self._stiff_data is not None:
             return
         data = []
         blocks = model.blocks

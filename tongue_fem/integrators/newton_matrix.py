@@ -115,7 +115,6 @@ class NewtonMatrix:
         self._jpos = pos
         self._jidx = (uk % ng).astype(np.int32)
         self._jptr = np.searchsorted(uk // ng, np.arange(ng + 1)).astype(np.int32)
-        self._n_ff, self._n_fr, self._n_rf = len(ff_r), len(fr_r), len(rf_r)
         # where each produced part lands in J's values (the kernels write there directly)
         o1, o2, o3 = len(ff_r), len(ff_r) + len(fr_r), len(ff_r) + len(fr_r) + len(rf_r)
         self._dst_ff, self._dst_fr, self._dst_rf, self._dst_rr = pos[:o1], pos[o1:o2], pos[o2:o3], pos[o3:]
