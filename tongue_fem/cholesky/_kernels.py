@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._simd import dot8
+from ._simd import dot8, dot8x4
 
 
 @njit(cache=True)
@@ -652,6 +652,39 @@ def _factorise(n, Ax, amap, first, snode, rp, ri, px, Lx, W):
     return -1
 
 
+@njit(cache=True, inline="always")
+def _forward4(Lx, o0, m, j, ts):
+    """Columns j..j+3 of a panel (column j at Lx[o0], column length m) in the forward substitution
+    of :func:`_solve`: the 4 x 4 triangle row by row as the column loop orders it, then every row i
+    below, ts[i] = (((ts[i] - L[i, j] x_j) - L[i, j+1] x_j+1) - L[i, j+2] x_j+2) - L[i, j+3] x_j+3:
+    the column loop's four updates of that entry in its order (the same bits)."""
+    o1 = o0 + m
+    o2 = o1 + m
+    o3 = o2 + m
+    x0 = ts[j] / Lx[o0 + j]
+    ts[j] = x0
+    ts[j + 1] -= Lx[o0 + j + 1] * x0
+    ts[j + 2] -= Lx[o0 + j + 2] * x0
+    ts[j + 3] -= Lx[o0 + j + 3] * x0
+    x1 = ts[j + 1] / Lx[o1 + j + 1]
+    ts[j + 1] = x1
+    ts[j + 2] -= Lx[o1 + j + 2] * x1
+    ts[j + 3] -= Lx[o1 + j + 3] * x1
+    x2 = ts[j + 2] / Lx[o2 + j + 2]
+    ts[j + 2] = x2
+    ts[j + 3] -= Lx[o2 + j + 3] * x2
+    x3 = ts[j + 3] / Lx[o3 + j + 3]
+    ts[j + 3] = x3
+    r = j + 4
+    c0 = Lx[o0 + r:o0 + m]
+    c1 = Lx[o1 + r:o1 + m]
+    c2 = Lx[o2 + r:o2 + m]
+    c3 = Lx[o3 + r:o3 + m]
+    tr = ts[r:m]
+    for i in range(m - r):
+        tr[i] = (((tr[i] - c0[i] * x0) - c1[i] * x1) - c2[i] * x2) - c3[i] * x3
+
+
 @njit(cache=True)
 def _solve(first, rp, ri, px, Lx, perm, B, X):
     """X[:, r] = A^-1 B[:, r] for each right-hand side r: y = B[perm], L y' = y, L^T z = y',
@@ -663,7 +696,12 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
     :func:`~tongue_fem.cholesky._simd.dot8`), then the triangle L11^T from the last column,
     z_j = (that - L11[j+1:, j] . z[j+1:]) / L[j, j]. One pass over the factor per right-hand side,
     which reads each stored value once, forward within each panel (as the hardware prefetches).
-    B, X (n, nrhs) float64."""
+
+    Four columns at a time where a panel has them (the same operations on every entry, so the
+    same bits as the column-at-a-time loops: tests/test_cholesky_simd.py): forward,
+    :func:`_forward4` updates the rows below the block by its four columns in one pass over t;
+    backward, :func:`~tongue_fem.cholesky._simd.dot8x4` gives the block's four L21 dots in one pass
+    over the buffer. B, X (n, nrhs) float64."""
     n, nrhs = B.shape
     ns = len(first) - 1
     y = np.empty(n)
@@ -678,7 +716,11 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             ts = t[:m]
             ts[:k] = y[f:f + k]
             ts[k:] = 0.0
-            for j in range(k):
+            j = 0
+            while j + 4 <= k:
+                _forward4(Lx, base + j * m, m, j, ts)
+                j += 4
+            while j < k:
                 cj = Lx[base + j * m + j:base + (j + 1) * m]
                 xj = ts[j] / cj[0]
                 ts[j] = xj
@@ -686,6 +728,7 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
                 cb = cj[1:]
                 for i in range(m - j - 1):
                     tj[i] -= cb[i] * xj
+                j += 1
             y[f:f + k] = ts[:k]
             tb = ts[k:]
             for i in range(m - k):
@@ -698,8 +741,18 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             tb = ts[k:]
             for i in range(m - k):
                 tb[i] = y[Rb[i]]
-            for j in range(k):  # y'_j - L21[:, j] . z_below, the columns in memory order
+            j = 0  # y'_j - L21[:, j] . z_below, the columns in memory order, four at a time
+            while j + 4 <= k:
+                o = base + j * m + k
+                d0, d1, d2, d3 = dot8x4(Lx, o, o + m, o + 2 * m, o + 3 * m, m - k, tb)
+                ts[j] = y[f + j] - d0
+                ts[j + 1] = y[f + j + 1] - d1
+                ts[j + 2] = y[f + j + 2] - d2
+                ts[j + 3] = y[f + j + 3] - d3
+                j += 4
+            while j < k:
                 ts[j] = y[f + j] - dot8(Lx[base + j * m + k:base + (j + 1) * m], tb)
+                j += 1
             for j in range(k - 1, -1, -1):  # L11^T z = that, from the last column
                 cj = Lx[base + j * m + j:base + j * m + k]
                 ts[j] = (ts[j] - dot8(cj[1:], t[j + 1:k])) / cj[0]

@@ -19,6 +19,11 @@ operator (its nested-dissection factor, 428,547 nonzeros) a solve took 252-254 i
 us with the factor in cache and 461-466 instead of 591-711 us after 32 MB of other traffic (two
 interleaved runs of scripts/bench_speed.py ``--solvers``, one core).
 
+:func:`dot8x4` gives the dots of four columns of one array with the same buffer, each in dot8's
+order with its own two accumulators: one load of the buffer serves four columns and the four
+chains of additions run side by side (the backward substitution's L21^T products, four columns of a
+panel at a time).
+
 Called from Python (or with numba's JIT disabled), :func:`dot8` runs the order as plain Python;
 compiled code gets the intrinsic through ``numba.extending.overload``. The tests check both
 against their own reference of the order (``tests/test_cholesky_simd.py``).
@@ -137,3 +142,103 @@ def _dot8_vectors(typingctx, a, b):
         return builder.fadd(builder.fadd(builder.fadd(w0, w1), builder.fadd(w2, w3)), r)
 
     return types.float64(a, b), codegen
+
+
+def dot8x4(L, o0, o1, o2, o3, n, b) -> tuple:
+    """(dot8(L[o0:o0 + n], b), ..., dot8(L[o3:o3 + n], b)): four dots in :func:`dot8`'s order.
+
+    L : (N,) float64, the columns at offsets o0..o3 (int) of length n (int, n <= len(b)); b : (n',)
+    float64. In compiled code L and b 1-D C-contiguous. Returns four floats.
+    """
+    return tuple(dot8(L[o:o + n], b[:n]) for o in (o0, o1, o2, o3))
+
+
+@overload(dot8x4, jit_options={"cache": True})
+def _dot8x4_overload(L, o0, o1, o2, o3, n, b):
+    return lambda L, o0, o1, o2, o3, n, b: _dot8x4_vectors(L, o0, o1, o2, o3, n, b)
+
+
+@intrinsic
+def _dot8x4_vectors(typingctx, L, o0, o1, o2, o3, n, b):
+    """:func:`dot8x4`: per column two <4 x double> accumulators, the buffer's two vectors loaded once
+    per eight terms for the four columns; then each column's combination as in :func:`dot8`."""
+    if not (_contiguous_float64(L) and _contiguous_float64(b)):
+        raise errors.TypingError(f"dot8x4 needs two 1-D C-contiguous float64 arrays, got {L} and {b}")
+    ints = (o0, o1, o2, o3, n)
+    if not all(isinstance(t, types.Integer) for t in ints):
+        raise errors.TypingError(f"dot8x4 needs integer offsets and length, got {ints}")
+
+    def codegen(context, builder, signature, args):
+        A = context.make_array(signature.args[0])(context, builder, args[0])
+        B = context.make_array(signature.args[6])(context, builder, args[6])
+        offs = [context.cast(builder, a, t, types.int64) for a, t in zip(args[1:5], signature.args[1:5])]
+        n = context.cast(builder, args[5], signature.args[5], types.int64)
+        cols = [builder.gep(A.data, [o]) for o in offs]  # double* of each column
+        pb = B.data
+        fn = builder.function
+        entry = builder.block
+        head = fn.append_basic_block("dot8x4.head")
+        body = fn.append_basic_block("dot8x4.body")
+        tail_head = fn.append_basic_block("dot8x4.tail_head")
+        tail_body = fn.append_basic_block("dot8x4.tail_body")
+        done = fn.append_basic_block("dot8x4.done")
+        zero4 = ir.Constant(_V4, [0.0] * 4)
+        eight = ir.Constant(_I64, 8)
+
+        def load4(p, offset):
+            v = builder.load(builder.bitcast(builder.gep(p, [offset]), _V4.as_pointer()))
+            v.align = 8  # float64 alignment, not the vector's
+            return v
+
+        # while i + 8 <= n: for each column c: acc0_c += L_c[i:i+4] * b[i:i+4]; acc1_c += ... [i+4:i+8]
+        builder.branch(head)
+        builder.position_at_end(head)
+        i = builder.phi(_I64, "i")
+        i.add_incoming(ir.Constant(_I64, 0), entry)
+        acc = []
+        for _ in cols:
+            a0, a1 = builder.phi(_V4), builder.phi(_V4)
+            a0.add_incoming(zero4, entry)
+            a1.add_incoming(zero4, entry)
+            acc.append((a0, a1))
+        builder.cbranch(builder.icmp_signed("<=", builder.add(i, eight), n), body, tail_head)
+
+        builder.position_at_end(body)
+        i4 = builder.add(i, ir.Constant(_I64, 4))
+        b0, b1 = load4(pb, i), load4(pb, i4)
+        new = [(builder.fadd(a0, builder.fmul(load4(p, i), b0)), builder.fadd(a1, builder.fmul(load4(p, i4), b1)))
+               for p, (a0, a1) in zip(cols, acc)]
+        i.add_incoming(builder.add(i, eight), body)
+        for (a0, a1), (n0, n1) in zip(acc, new):
+            a0.add_incoming(n0, body)
+            a1.add_incoming(n1, body)
+        builder.branch(head)
+
+        # each column's n mod 8 terms left, in order
+        builder.position_at_end(tail_head)
+        j = builder.phi(_I64, "j")
+        j.add_incoming(i, head)
+        rs = []
+        for _ in cols:
+            r = builder.phi(_F64)
+            r.add_incoming(ir.Constant(_F64, 0.0), head)
+            rs.append(r)
+        builder.cbranch(builder.icmp_signed("<", j, n), tail_body, done)
+
+        builder.position_at_end(tail_body)
+        bj = builder.load(builder.gep(pb, [j]))
+        j.add_incoming(builder.add(j, ir.Constant(_I64, 1)), tail_body)
+        for p, r in zip(cols, rs):
+            r.add_incoming(builder.fadd(r, builder.fmul(builder.load(builder.gep(p, [j])), bj)), tail_body)
+        builder.branch(tail_head)
+
+        # per column (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r
+        builder.position_at_end(done)
+        out = []
+        for (a0, a1), r in zip(acc, rs):
+            w = builder.fadd(a0, a1)
+            w0, w1, w2, w3 = (builder.extract_element(w, ir.Constant(_I32, k)) for k in range(4))
+            out.append(builder.fadd(builder.fadd(builder.fadd(w0, w1), builder.fadd(w2, w3)), r))
+        return context.make_tuple(builder, signature.return_type, out)
+
+    return types.UniTuple(types.float64, 4)(L, o0, o1, o2, o3, n, b), codegen
