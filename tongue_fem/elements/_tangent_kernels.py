@@ -135,58 +135,73 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
                 W[120 + 8 * i + b] = m
                 W[144 + 8 * i + b] = w5 * W[24 + 8 * i + b]
                 W[168 + 8 * i + b] = w6 * W[8 * i + b]
-    for a in range(k):
-        da0 = dq[0, a]
-        da1 = dq[1, a]
-        da2 = dq[2, a]
-        ua0 = W[a]
-        ua1 = W[8 + a]
-        ua2 = W[16 + a]
-        for b in range(k):
-            G = da0 * dq[0, b] + da1 * dq[1, b] + da2 * dq[2, b]
-            W[O_GU + b] = G
-            W[192 + b] = w0 * G
-        if c01:
-            for b in range(k):
-                W[192 + b] += w6 * (ua0 * W[b] + ua1 * W[8 + b] + ua2 * W[16 + b])
-        ga0 = W[24 + a]
-        ga1 = W[32 + a]
-        ga2 = W[40 + a]
-        xa0 = W[96 + a]
-        xa1 = W[104 + a]
-        xa2 = W[112 + a]
-        o = O_KB + 8 * a
-        for b in range(k):
-            pb0 = W[48 + b]
-            pb1 = W[56 + b]
-            pb2 = W[64 + b]
-            rb0 = W[72 + b]
-            rb1 = W[80 + b]
-            rb2 = W[88 + b]
-            gb0 = W[24 + b]
-            gb1 = W[32 + b]
-            gb2 = W[40 + b]
-            dg = W[192 + b]
-            W[o + b] += ua0 * pb0 + ga0 * rb0 + gb0 * xa0 + dg
-            W[o + 64 + b] += ua0 * pb1 + ga0 * rb1 + gb0 * xa1
-            W[o + 128 + b] += ua0 * pb2 + ga0 * rb2 + gb0 * xa2
-            W[o + 192 + b] += ua1 * pb0 + ga1 * rb0 + gb1 * xa0
-            W[o + 256 + b] += ua1 * pb1 + ga1 * rb1 + gb1 * xa1 + dg
-            W[o + 320 + b] += ua1 * pb2 + ga1 * rb2 + gb1 * xa2
-            W[o + 384 + b] += ua2 * pb0 + ga2 * rb0 + gb2 * xa0
-            W[o + 448 + b] += ua2 * pb1 + ga2 * rb1 + gb2 * xa1
-            W[o + 512 + b] += ua2 * pb2 + ga2 * rb2 + gb2 * xa2 + dg
-        if c01:
-            for i in range(3):
-                mai = W[120 + 8 * i + a]
-                for kk in range(3):
-                    yak = W[168 + 8 * kk + a]
-                    bik = (S[O_F + 24 * i + q] * S[O_F + 24 * kk + q]
-                           + S[O_F + 24 * i + 8 + q] * S[O_F + 24 * kk + 8 + q]
-                           + S[O_F + 24 * i + 16 + q] * S[O_F + 24 * kk + 16 + q])
-                    oo = o + 64 * (3 * i + kk)
-                    for b in range(k):
-                        W[oo + b] += mai * W[144 + 8 * kk + b] + W[8 * i + b] * yak + w6 * W[O_GU + b] * bik
+    if k == 8:  # hex8 (k a constant): the blocks b >= a lie in b >= 0 for a < 4 and in b >= 4 for a >= 4
+        for a in range(4):
+            _pair_blocks(dq, S, q, cw, c01, W, a, 0, 8, w0, w6)
+        for a in range(4, 8):
+            _pair_blocks(dq, S, q, cw, c01, W, a, 4, 8, w0, w6)
+    else:
+        for a in range(k):
+            _pair_blocks(dq, S, q, cw, c01, W, a, 0, k, w0, w6)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pair_blocks(dq, S, q, cw, c01, W, a, b0, k, w0, w6):
+    """The blocks (a, b), b0 <= b < k, of one point's contribution (:func:`_point_stiffness`, whose
+    node vectors it reads from W): every b loop over the lanes b0..k. With b0 = 4 a hex8 node a >= 4
+    computes the blocks b = 4..7 (one <4 x double> lane) instead of all eight: 48 of the 64 blocks
+    per point instead of 64, each with the operations it had (the same bits), the 36 read ones among them."""
+    da0 = dq[0, a]
+    da1 = dq[1, a]
+    da2 = dq[2, a]
+    ua0 = W[a]
+    ua1 = W[8 + a]
+    ua2 = W[16 + a]
+    for b in range(b0, k):
+        G = da0 * dq[0, b] + da1 * dq[1, b] + da2 * dq[2, b]
+        W[O_GU + b] = G
+        W[192 + b] = w0 * G
+    if c01:
+        for b in range(b0, k):
+            W[192 + b] += w6 * (ua0 * W[b] + ua1 * W[8 + b] + ua2 * W[16 + b])
+    ga0 = W[24 + a]
+    ga1 = W[32 + a]
+    ga2 = W[40 + a]
+    xa0 = W[96 + a]
+    xa1 = W[104 + a]
+    xa2 = W[112 + a]
+    o = O_KB + 8 * a
+    for b in range(b0, k):
+        pb0 = W[48 + b]
+        pb1 = W[56 + b]
+        pb2 = W[64 + b]
+        rb0 = W[72 + b]
+        rb1 = W[80 + b]
+        rb2 = W[88 + b]
+        gb0 = W[24 + b]
+        gb1 = W[32 + b]
+        gb2 = W[40 + b]
+        dg = W[192 + b]
+        W[o + b] += ua0 * pb0 + ga0 * rb0 + gb0 * xa0 + dg
+        W[o + 64 + b] += ua0 * pb1 + ga0 * rb1 + gb0 * xa1
+        W[o + 128 + b] += ua0 * pb2 + ga0 * rb2 + gb0 * xa2
+        W[o + 192 + b] += ua1 * pb0 + ga1 * rb0 + gb1 * xa0
+        W[o + 256 + b] += ua1 * pb1 + ga1 * rb1 + gb1 * xa1 + dg
+        W[o + 320 + b] += ua1 * pb2 + ga1 * rb2 + gb1 * xa2
+        W[o + 384 + b] += ua2 * pb0 + ga2 * rb0 + gb2 * xa0
+        W[o + 448 + b] += ua2 * pb1 + ga2 * rb1 + gb2 * xa1
+        W[o + 512 + b] += ua2 * pb2 + ga2 * rb2 + gb2 * xa2 + dg
+    if c01:
+        for i in range(3):
+            mai = W[120 + 8 * i + a]
+            for kk in range(3):
+                yak = W[168 + 8 * kk + a]
+                bik = (S[O_F + 24 * i + q] * S[O_F + 24 * kk + q]
+                       + S[O_F + 24 * i + 8 + q] * S[O_F + 24 * kk + 8 + q]
+                       + S[O_F + 24 * i + 16 + q] * S[O_F + 24 * kk + 16 + q])
+                oo = o + 64 * (3 * i + kk)
+                for b in range(b0, k):
+                    W[oo + b] += mai * W[144 + 8 * kk + b] + W[8 * i + b] * yak + w6 * W[O_GU + b] * bik
 
 
 @njit(cache=True, error_model="numpy")
@@ -252,13 +267,21 @@ def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W, nq
         _point_stiffness(dNq[e, q], S, q, cw, c01, W, 8)
     if fbar:
         c1 = s * K / V0[e]  # s V0 K (G/V0)(G/V0)^T
-        for a in range(8):
-            for i in range(3):
-                ci = c1 * G[i, a]
-                for kk in range(3):
-                    o = O_KB + 64 * (3 * i + kk) + 8 * a
-                    for b in range(k):  # b < a too (unread), as in _point_stiffness
-                        W[o + b] += ci * G[kk, b]
+        for a in range(4):  # the blocks b >= a: in b >= 0 for a < 4, b >= 4 after (as in _point_stiffness)
+            _dilatation_blocks(W, G, c1, a, 0, k)
+        for a in range(4, 8):
+            _dilatation_blocks(W, G, c1, a, 4, k)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dilatation_blocks(W, G, c1, a, b0, k):
+    """W[(a, i), (b, kk)] += c1 G_ia G_kk,b for b0 <= b < k (the F-bar dilatation term of _hex8_Ke)."""
+    for i in range(3):
+        ci = c1 * G[i, a]
+        for kk in range(3):
+            o = O_KB + 64 * (3 * i + kk) + 8 * a
+            for b in range(b0, k):
+                W[o + b] += ci * G[kk, b]
 
 
 @njit(cache=True, error_model="numpy")
