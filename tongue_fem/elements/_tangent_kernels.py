@@ -69,10 +69,12 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
     [+ c01 terms] with p = cw1 u + cw2 g, r = cw2 u + cw3 g + cw5 m, x = cw4 g, v = cw5 g, y = cw6 u.
     dq : (3, k), dq[j, b] = dN_b/dX_j; c01 : bool (M, B, F[x]F terms); W : (NW,) work array, the node
     vectors (component c of node b at W[8 c + b]) and the element matrix (O_KB). Everything in one array,
-    so the b loops vectorise without run-time alias checks. Every b loop runs over all k nodes, the
-    blocks b < a included (computed, never read): inlined with the hex8 caller's constant k = 8 they
-    are two <4 x double> lanes, where the triangle's 8 - a trips ran scalar. The blocks b >= a get the
-    operations they had (the same bits; the ICP tongue's F-bar tangent 3.6-4.0 -> 2.7-3.3 ms).
+    so the b loops vectorise without run-time alias checks. The node-pair loops (:func:`_pair_blocks`)
+    run over whole lanes of b, some blocks b < a included (computed, never read): with the hex8's
+    constant k = 8, b = 0..7 for a < 4 (two <4 x double> lanes) and b = 4..7 for a >= 4 (one), 48 of
+    the 64 blocks, where the triangle's 8 - a trips had run scalar; for other k, b = 0..k-1. The blocks
+    b >= a get the operations they had (the same bits; the ICP tongue's F-bar tangent 3.6-4.0 -> 2.7-3.3
+    ms with all 64 blocks in round 9 of issue 16, 2.98-3.15 -> 2.62-2.92 ms with 48 in round 10).
     """
     f00 = S[O_F + q]
     f01 = S[O_F + 8 + q]
