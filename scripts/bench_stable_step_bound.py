@@ -1,0 +1,113 @@
+"""How conservative the explicit stable step is: the element-by-element bound against the assembled
+system's highest natural frequency (issue 16, the paper loop).
+
+The central-difference step (``dt = "auto"``) is safety x 2 / w, w the element bound of
+``tongue_fem.stable_step.max_frequency`` (each cell's calibrated 2 c_d / L with its activation
+scale, DESIGN.md) with the components' bounds added in quadrature. This script compares, for the
+ICP tongue (and the built-in one) with the Figure 5 scene's `paper` preset:
+
+* at the reference state: the element bound, the highest frequency of M^-1/2 K_el M^-1/2 on the free
+  degrees of freedom (Lanczos, the calibration's own eigenvalue) and their ratio;
+* during the scene (``--duration``, default 1 s; 0 skips): at a few times, the bound in use, the
+  step it gives, the true highest frequency of the current elements' tangent and of the whole
+  tangent (components included), and the step 2 / w would allow with the components' bounds kept.
+
+It changes nothing in the run (the same numbers as `tongue-sim run`); it measures the margin a
+tighter bound could take. Writes scripts/results/bench_stable_step_bound.json (``--out``).
+
+    python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_ICP = ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry"
+SCENE = ROOT / "scenes" / "paper" / "fig5_upright.toml"
+MARKS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+
+
+def highest_frequency(model, K) -> float:
+    """sqrt(largest eigenvalue) of M^-1/2 K M^-1/2 on the free dofs [rad/s] (Lanczos, tol 1e-8)."""
+    free = np.flatnonzero(~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
+                          & (np.repeat(model.mass, 3) > 0))
+    d = sp.diags(1.0 / np.sqrt(np.repeat(model.mass, 3)[free]))
+    A = d @ sp.csr_matrix(K)[free][:, free] @ d
+    A = 0.5 * (A + A.T)
+    v0 = np.random.default_rng(0).uniform(-1.0, 1.0, len(free))
+    return float(np.sqrt(sla.eigsh(A, k=1, which="LA", tol=1e-8, return_eigenvectors=False, v0=v0)[0]))
+
+
+def study(source: str, duration: float) -> dict:
+    from tongue_fem.build import build_model
+    from tongue_fem.simulation import Simulation
+    from tongue_fem.stable_step import element_frequency, max_frequency
+
+    b = build_model(SCENE, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"'])
+    m, integ = b.model, b.integrator
+    ss = integ.stable_step
+    ctrl0 = m.passive_control()
+    w_el, _ = element_frequency(m, ctrl0, ss.factor)
+    w_true = highest_frequency(m, m.element_tangent(m.X, ctrl0))
+    out = {"source": source.split(":")[0], "n_nodes": m.n_nodes, "n_cells": m.n_cells, "factor": ss.factor,
+           "reference": {"element_bound_rad_s": w_el, "assembled_rad_s": w_true, "ratio": w_el / w_true},
+           "during_run": []}
+    print(f"{out['source']}: {m.n_nodes} nodes; reference state: element bound {w_el:.0f} rad/s, assembled "
+          f"{w_true:.0f} rad/s (ratio {w_el / w_true:.2f}, calibration factor {ss.factor:.3f})")
+    if duration <= 0:
+        return out
+    marks = [t for t in MARKS if t <= duration + 1e-12]
+    sim = Simulation(m, integ, b.settings, duration=duration)
+
+    def at_mark(s, st):
+        if marks and st.t >= marks[0] - 1e-12:
+            marks.pop(0)
+            c = s.control
+            w_used, src, idx = max_frequency(m, c, ss.factor, st)
+            comps = {cc.name: float(cc.max_frequency(m, c, st)) for cc in m.components}
+            w_el_t = highest_frequency(m, m.element_tangent(st.x, c))
+            w_all_t = highest_frequency(m, m.tangent(st, c))
+            w_tight = float(np.sqrt(w_el_t ** 2 + sum(v ** 2 for v in comps.values())))
+            row = {"t_s": st.t, "dt_s": s.dt, "bound_rad_s": w_used, "bound_set_by": src if src != "element" else f"element {idx}",
+                   "max_activation_scale": float(c.element_scale.max()), "true_elements_rad_s": w_el_t,
+                   "true_tangent_rad_s": w_all_t, "components_rad_s": comps,
+                   "dt_from_true_elements_and_component_bounds_s": b.settings.safety * 2.0 / w_tight}
+            out["during_run"].append(row)
+            print(f"  t {st.t:5.3f} s: dt {s.dt * 1e6:6.1f} us from {w_used:6.0f} rad/s ({row['bound_set_by']}); "
+                  f"true: elements {w_el_t:5.0f}, whole tangent {w_all_t:5.0f} rad/s; components "
+                  + ", ".join(f"{k} {v:.0f}" for k, v in comps.items() if v > 0)
+                  + f" -> {row['dt_from_true_elements_and_component_bounds_s'] * 1e6:5.1f} us")
+        return True
+
+    sim.callbacks.append(at_mark)
+    sim.run()
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds of the Figure 5 paper scene (0: reference only)")
+    ap.add_argument("--builtin", action="store_true", help="also the built-in tongue")
+    ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_stable_step_bound.json"))
+    a = ap.parse_args()
+    icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
+    sources = ([f"icp:{icp}"] if (icp / "tongue.elem").is_file() else []) + (["builtin:tongue"] if a.builtin or not
+                                                                               (icp / "tongue.elem").is_file() else [])
+    res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper", "studies": [study(s, a.duration) for s in sources]}
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
