@@ -13,9 +13,12 @@ ICP tongue (and the built-in one) with the Figure 5 scene's `paper` preset:
   tangent (components included), and the step 2 / w would allow with the components' bounds kept.
 
 It changes nothing in the run (the same numbers as `tongue-sim run`); it measures the margin a
-tighter bound could take. Writes scripts/results/bench_stable_step_bound.json (``--out``).
+tighter bound could take. ``--dt-study`` adds what the step costs in accuracy: the ICP scene at the
+preset's safety 0.9 and at 0.45 (half the step), with and without its contact pairs, and the largest
+nodal distance between the two final states (a tighter bound's error would come on top of the
+default's). Writes scripts/results/bench_stable_step_bound.json (``--out``).
 
-    python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin]
+    python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
 """
 from __future__ import annotations
 
@@ -92,17 +95,52 @@ def study(source: str, duration: float) -> dict:
     return out
 
 
+def dt_study(source: str, duration: float) -> dict:
+    """Final states at safety 0.9 and 0.45, with and without the scene's contact (a copy of the scene
+    without its [contact] table, in a temporary directory); the largest nodal distance between them."""
+    import tempfile
+    import time
+
+    from tongue_fem.build import build_model
+    from tongue_fem.simulation import Simulation
+
+    text = SCENE.read_text()
+    i = text.index("[contact]")
+    j = text.index("\n[", i + 1)
+    out = {"duration_s": duration}
+    with tempfile.TemporaryDirectory() as d:
+        nocontact = Path(d) / "fig5_upright_no_contact.toml"
+        nocontact.write_text(text[:i] + text[j + 1:])
+        for label, scene in (("with contact", SCENE), ("without contact", nocontact)):
+            runs = {}
+            for safety in (0.9, 0.45):
+                b = build_model(scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"', f"time.safety={safety}"])
+                sim = Simulation(b.model, b.integrator, b.settings, duration=duration)
+                t0 = time.perf_counter()
+                sim.run()
+                runs[safety] = (sim.state.x.copy(), sim.steps_taken, time.perf_counter() - t0, sim.max_displacement)
+            diff = float(np.max(np.linalg.norm(runs[0.9][0] - runs[0.45][0], axis=1)))
+            out[label] = {"steps": {str(k): v[1] for k, v in runs.items()}, "wall_s": {str(k): v[2] for k, v in runs.items()},
+                          "max_displacement_m": runs[0.45][3], "final_state_max_nodal_difference_m": diff}
+            print(f"dt study, {label}: safety 0.9 ({runs[0.9][1]} steps) against 0.45 ({runs[0.45][1]}): final "
+                  f"states {diff * 1e3:.5f} mm apart (largest displacement {runs[0.45][3] * 1e3:.3f} mm)")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds of the Figure 5 paper scene (0: reference only)")
     ap.add_argument("--builtin", action="store_true", help="also the built-in tongue")
+    ap.add_argument("--dt-study", action="store_true", help="also the final states at half the step, with and without contact")
     ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_stable_step_bound.json"))
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     sources = ([f"icp:{icp}"] if (icp / "tongue.elem").is_file() else []) + (["builtin:tongue"] if a.builtin or not
                                                                                (icp / "tongue.elem").is_file() else [])
     res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper", "studies": [study(s, a.duration) for s in sources]}
+    if a.dt_study and sources and sources[0].startswith("icp:"):
+        res["dt_study_icp"] = dt_study(sources[0], a.duration if a.duration > 0 else 1.0)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
     print(f"wrote {a.out}")
