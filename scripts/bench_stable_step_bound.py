@@ -14,9 +14,9 @@ ICP tongue (and the built-in one) with the Figure 5 scene's `paper` preset:
 
 It changes nothing in the run (the same numbers as `tongue-sim run`); it measures the margin a
 tighter bound could take. ``--dt-study`` adds what the step costs in accuracy: the ICP scene at the
-preset's safety 0.9 and at 0.45 (half the step), with and without its contact pairs, and the largest
-nodal distance between the two final states (a tighter bound's error would come on top of the
-default's). Writes scripts/results/bench_stable_step_bound.json (``--out``).
+preset's safety 0.9 and at 0.45 (half the step), with its contact, with its contact's augmented-
+Lagrangian multipliers never updated (``al_update = "off"``: a pure penalty) and without its contact
+pairs, and the largest nodal distance between the two final states of each. Writes scripts/results/bench_stable_step_bound.json (``--out``).
 
     python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
 """
@@ -96,8 +96,9 @@ def study(source: str, duration: float) -> dict:
 
 
 def dt_study(source: str, duration: float) -> dict:
-    """Final states at safety 0.9 and 0.45, with and without the scene's contact (a copy of the scene
-    without its [contact] table, in a temporary directory); the largest nodal distance between them."""
+    """Final states at safety 0.9 and 0.45 with the scene's contact, with its multipliers never updated
+    and without it (a copy of the scene without its [contact] table, in a temporary directory); the
+    largest nodal distance between the two of each."""
     import tempfile
     import time
 
@@ -111,10 +112,13 @@ def dt_study(source: str, duration: float) -> dict:
     with tempfile.TemporaryDirectory() as d:
         nocontact = Path(d) / "fig5_upright_no_contact.toml"
         nocontact.write_text(text[:i] + text[j + 1:])
-        for label, scene in (("with contact", SCENE), ("without contact", nocontact)):
+        for label, scene, extra in (("with contact", SCENE, []),
+                                    ("with contact, multipliers never updated", SCENE, ['contact.al_update="off"']),
+                                    ("without contact", nocontact, [])):
             runs = {}
             for safety in (0.9, 0.45):
-                b = build_model(scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"', f"time.safety={safety}"])
+                b = build_model(scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"', f"time.safety={safety}"]
+                                + extra)
                 sim = Simulation(b.model, b.integrator, b.settings, duration=duration)
                 t0 = time.perf_counter()
                 sim.run()
