@@ -49,6 +49,77 @@ def _contiguous_float64(a) -> bool:
     return isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64 and a.layout == "C"
 
 
+def _emit_dots(builder, cols, pb, n, name: str) -> list:
+    """LLVM IR of len(cols) dots in :func:`dot8`'s order, the columns (double*) against one buffer pb
+    (double*), n (i64) terms each: per column two <4 x double> accumulators, the buffer's two vectors
+    loaded once per eight terms for all columns, each column's n mod 8 remaining terms summed in order,
+    then its combination (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r. Returns the doubles."""
+    fn = builder.function
+    entry = builder.block
+    head = fn.append_basic_block(f"{name}.head")
+    body = fn.append_basic_block(f"{name}.body")
+    tail_head = fn.append_basic_block(f"{name}.tail_head")
+    tail_body = fn.append_basic_block(f"{name}.tail_body")
+    done = fn.append_basic_block(f"{name}.done")
+    zero4 = ir.Constant(_V4, [0.0] * 4)
+    eight = ir.Constant(_I64, 8)
+
+    def load4(p, offset):
+        v = builder.load(builder.bitcast(builder.gep(p, [offset]), _V4.as_pointer()))
+        v.align = 8  # float64 alignment, not the vector's
+        return v
+
+    # while i + 8 <= n: for each column c: acc0_c += c[i:i+4] * b[i:i+4]; acc1_c += c[i+4:i+8] * b[i+4:i+8]
+    builder.branch(head)
+    builder.position_at_end(head)
+    i = builder.phi(_I64, "i")
+    i.add_incoming(ir.Constant(_I64, 0), entry)
+    acc = []
+    for _ in cols:
+        a0, a1 = builder.phi(_V4), builder.phi(_V4)
+        a0.add_incoming(zero4, entry)
+        a1.add_incoming(zero4, entry)
+        acc.append((a0, a1))
+    builder.cbranch(builder.icmp_signed("<=", builder.add(i, eight), n), body, tail_head)
+
+    builder.position_at_end(body)
+    i4 = builder.add(i, ir.Constant(_I64, 4))
+    b0, b1 = load4(pb, i), load4(pb, i4)
+    new = [(builder.fadd(a0, builder.fmul(load4(p, i), b0)), builder.fadd(a1, builder.fmul(load4(p, i4), b1)))
+           for p, (a0, a1) in zip(cols, acc)]
+    i.add_incoming(builder.add(i, eight), body)
+    for (a0, a1), (n0, n1) in zip(acc, new):
+        a0.add_incoming(n0, body)
+        a1.add_incoming(n1, body)
+    builder.branch(head)
+
+    # each column's n mod 8 terms left, in order
+    builder.position_at_end(tail_head)
+    j = builder.phi(_I64, "j")
+    j.add_incoming(i, head)
+    rs = []
+    for _ in cols:
+        r = builder.phi(_F64)
+        r.add_incoming(ir.Constant(_F64, 0.0), head)
+        rs.append(r)
+    builder.cbranch(builder.icmp_signed("<", j, n), tail_body, done)
+
+    builder.position_at_end(tail_body)
+    bj = builder.load(builder.gep(pb, [j]))
+    j.add_incoming(builder.add(j, ir.Constant(_I64, 1)), tail_body)
+    for p, r in zip(cols, rs):
+        r.add_incoming(builder.fadd(r, builder.fmul(builder.load(builder.gep(p, [j])), bj)), tail_body)
+    builder.branch(tail_head)
+
+    builder.position_at_end(done)
+    out = []
+    for (a0, a1), r in zip(acc, rs):
+        w = builder.fadd(a0, a1)
+        w0, w1, w2, w3 = (builder.extract_element(w, ir.Constant(_I32, k)) for k in range(4))
+        out.append(builder.fadd(builder.fadd(builder.fadd(w0, w1), builder.fadd(w2, w3)), r))
+    return out
+
+
 def dot8(a, b) -> float:
     """sum_i a[i] b[i] over i < len(a) in the fixed order of the module docstring.
 
@@ -83,63 +154,7 @@ def _dot8_vectors(typingctx, a, b):
     def codegen(context, builder, signature, args):
         A = context.make_array(signature.args[0])(context, builder, args[0])
         B = context.make_array(signature.args[1])(context, builder, args[1])
-        n = builder.extract_value(A.shape, 0)
-        pa, pb = A.data, B.data  # double*
-        fn = builder.function
-        entry = builder.block
-        head = fn.append_basic_block("dot8.head")
-        body = fn.append_basic_block("dot8.body")
-        tail_head = fn.append_basic_block("dot8.tail_head")
-        tail_body = fn.append_basic_block("dot8.tail_body")
-        done = fn.append_basic_block("dot8.done")
-        zero4 = ir.Constant(_V4, [0.0] * 4)
-        eight = ir.Constant(_I64, 8)
-
-        # while i + 8 <= n: acc0 += a[i:i+4] * b[i:i+4]; acc1 += a[i+4:i+8] * b[i+4:i+8]
-        builder.branch(head)
-        builder.position_at_end(head)
-        i = builder.phi(_I64, "i")
-        acc0 = builder.phi(_V4, "acc0")
-        acc1 = builder.phi(_V4, "acc1")
-        i.add_incoming(ir.Constant(_I64, 0), entry)
-        acc0.add_incoming(zero4, entry)
-        acc1.add_incoming(zero4, entry)
-        builder.cbranch(builder.icmp_signed("<=", builder.add(i, eight), n), body, tail_head)
-
-        builder.position_at_end(body)
-
-        def load4(p, offset):
-            v = builder.load(builder.bitcast(builder.gep(p, [offset]), _V4.as_pointer()))
-            v.align = 8  # float64 alignment, not the vector's
-            return v
-
-        i4 = builder.add(i, ir.Constant(_I64, 4))
-        new0 = builder.fadd(acc0, builder.fmul(load4(pa, i), load4(pb, i)))
-        new1 = builder.fadd(acc1, builder.fmul(load4(pa, i4), load4(pb, i4)))
-        i.add_incoming(builder.add(i, eight), body)
-        acc0.add_incoming(new0, body)
-        acc1.add_incoming(new1, body)
-        builder.branch(head)
-
-        # r = sum of the n mod 8 terms left, in order
-        builder.position_at_end(tail_head)
-        j = builder.phi(_I64, "j")
-        r = builder.phi(_F64, "r")
-        j.add_incoming(i, head)
-        r.add_incoming(ir.Constant(_F64, 0.0), head)
-        builder.cbranch(builder.icmp_signed("<", j, n), tail_body, done)
-
-        builder.position_at_end(tail_body)
-        term = builder.fmul(builder.load(builder.gep(pa, [j])), builder.load(builder.gep(pb, [j])))
-        j.add_incoming(builder.add(j, ir.Constant(_I64, 1)), tail_body)
-        r.add_incoming(builder.fadd(r, term), tail_body)
-        builder.branch(tail_head)
-
-        # (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r
-        builder.position_at_end(done)
-        w = builder.fadd(acc0, acc1)
-        w0, w1, w2, w3 = (builder.extract_element(w, ir.Constant(_I32, k)) for k in range(4))
-        return builder.fadd(builder.fadd(builder.fadd(w0, w1), builder.fadd(w2, w3)), r)
+        return _emit_dots(builder, [A.data], B.data, builder.extract_value(A.shape, 0), "dot8")[0]
 
     return types.float64(a, b), codegen
 
@@ -174,71 +189,6 @@ def _dot8x4_vectors(typingctx, L, o0, o1, o2, o3, n, b):
         offs = [context.cast(builder, a, t, types.int64) for a, t in zip(args[1:5], signature.args[1:5])]
         n = context.cast(builder, args[5], signature.args[5], types.int64)
         cols = [builder.gep(A.data, [o]) for o in offs]  # double* of each column
-        pb = B.data
-        fn = builder.function
-        entry = builder.block
-        head = fn.append_basic_block("dot8x4.head")
-        body = fn.append_basic_block("dot8x4.body")
-        tail_head = fn.append_basic_block("dot8x4.tail_head")
-        tail_body = fn.append_basic_block("dot8x4.tail_body")
-        done = fn.append_basic_block("dot8x4.done")
-        zero4 = ir.Constant(_V4, [0.0] * 4)
-        eight = ir.Constant(_I64, 8)
-
-        def load4(p, offset):
-            v = builder.load(builder.bitcast(builder.gep(p, [offset]), _V4.as_pointer()))
-            v.align = 8  # float64 alignment, not the vector's
-            return v
-
-        # while i + 8 <= n: for each column c: acc0_c += L_c[i:i+4] * b[i:i+4]; acc1_c += ... [i+4:i+8]
-        builder.branch(head)
-        builder.position_at_end(head)
-        i = builder.phi(_I64, "i")
-        i.add_incoming(ir.Constant(_I64, 0), entry)
-        acc = []
-        for _ in cols:
-            a0, a1 = builder.phi(_V4), builder.phi(_V4)
-            a0.add_incoming(zero4, entry)
-            a1.add_incoming(zero4, entry)
-            acc.append((a0, a1))
-        builder.cbranch(builder.icmp_signed("<=", builder.add(i, eight), n), body, tail_head)
-
-        builder.position_at_end(body)
-        i4 = builder.add(i, ir.Constant(_I64, 4))
-        b0, b1 = load4(pb, i), load4(pb, i4)
-        new = [(builder.fadd(a0, builder.fmul(load4(p, i), b0)), builder.fadd(a1, builder.fmul(load4(p, i4), b1)))
-               for p, (a0, a1) in zip(cols, acc)]
-        i.add_incoming(builder.add(i, eight), body)
-        for (a0, a1), (n0, n1) in zip(acc, new):
-            a0.add_incoming(n0, body)
-            a1.add_incoming(n1, body)
-        builder.branch(head)
-
-        # each column's n mod 8 terms left, in order
-        builder.position_at_end(tail_head)
-        j = builder.phi(_I64, "j")
-        j.add_incoming(i, head)
-        rs = []
-        for _ in cols:
-            r = builder.phi(_F64)
-            r.add_incoming(ir.Constant(_F64, 0.0), head)
-            rs.append(r)
-        builder.cbranch(builder.icmp_signed("<", j, n), tail_body, done)
-
-        builder.position_at_end(tail_body)
-        bj = builder.load(builder.gep(pb, [j]))
-        j.add_incoming(builder.add(j, ir.Constant(_I64, 1)), tail_body)
-        for p, r in zip(cols, rs):
-            r.add_incoming(builder.fadd(r, builder.fmul(builder.load(builder.gep(p, [j])), bj)), tail_body)
-        builder.branch(tail_head)
-
-        # per column (((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))) + r
-        builder.position_at_end(done)
-        out = []
-        for (a0, a1), r in zip(acc, rs):
-            w = builder.fadd(a0, a1)
-            w0, w1, w2, w3 = (builder.extract_element(w, ir.Constant(_I32, k)) for k in range(4))
-            out.append(builder.fadd(builder.fadd(builder.fadd(w0, w1), builder.fadd(w2, w3)), r))
-        return context.make_tuple(builder, signature.return_type, out)
+        return context.make_tuple(builder, signature.return_type, _emit_dots(builder, cols, B.data, n, "dot8x4"))
 
     return types.UniTuple(types.float64, 4)(L, o0, o1, o2, o3, n, b), codegen

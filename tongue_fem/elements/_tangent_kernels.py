@@ -139,20 +139,19 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
                 W[168 + 8 * i + b] = w6 * W[8 * i + b]
     if k == 8:  # hex8 (k a constant): the blocks b >= a lie in b >= 0 for a < 4 and in b >= 4 for a >= 4
         for a in range(4):
-            _pair_blocks(dq, S, q, cw, c01, W, a, 0, 8, w0, w6)
+            _pair_blocks(dq, S, q, c01, W, a, 0, 8, w0, w6)
         for a in range(4, 8):
-            _pair_blocks(dq, S, q, cw, c01, W, a, 4, 8, w0, w6)
+            _pair_blocks(dq, S, q, c01, W, a, 4, 8, w0, w6)
     else:
         for a in range(k):
-            _pair_blocks(dq, S, q, cw, c01, W, a, 0, k, w0, w6)
+            _pair_blocks(dq, S, q, c01, W, a, 0, k, w0, w6)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _pair_blocks(dq, S, q, cw, c01, W, a, b0, k, w0, w6):
+def _pair_blocks(dq, S, q, c01, W, a, b0, k, w0, w6):
     """The blocks (a, b), b0 <= b < k, of one point's contribution (:func:`_point_stiffness`, whose
-    node vectors it reads from W): every b loop over the lanes b0..k. With b0 = 4 a hex8 node a >= 4
-    computes the blocks b = 4..7 (one <4 x double> lane) instead of all eight: 48 of the 64 blocks
-    per point instead of 64, each with the operations it had (the same bits), the 36 read ones among them."""
+    node vectors it reads from W, and w0 = cw[0], w6 = cw[6] its weighted coefficients): every b
+    loop over the lanes b0..k (b0 = 4 for a hex8 node a >= 4: :func:`_point_stiffness`)."""
     da0 = dq[0, a]
     da1 = dq[1, a]
     da2 = dq[2, a]
