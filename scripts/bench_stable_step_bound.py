@@ -29,8 +29,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as sla
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_ICP = ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry"
@@ -39,14 +37,13 @@ MARKS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
 
 
 def highest_frequency(model, K) -> float:
-    """sqrt(largest eigenvalue) of M^-1/2 K M^-1/2 on the free dofs [rad/s] (Lanczos, tol 1e-8)."""
-    free = np.flatnonzero(~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
-                          & (np.repeat(model.mass, 3) > 0))
-    d = sp.diags(1.0 / np.sqrt(np.repeat(model.mass, 3)[free]))
-    A = d @ sp.csr_matrix(K)[free][:, free] @ d
-    A = 0.5 * (A + A.T)
-    v0 = np.random.default_rng(0).uniform(-1.0, 1.0, len(free))
-    return float(np.sqrt(sla.eigsh(A, k=1, which="LA", tol=1e-8, return_eigenvectors=False, v0=v0)[0]))
+    """The assembled system's highest natural frequency [rad/s] for the stiffness K: the stable-step
+    calibration's own eigenvalue (``tongue_fem.stable_step``), to 1e-8, of K's symmetric part (the
+    whole tangent's contact and fiber terms need not be symmetric)."""
+    from tongue_fem.stable_step import largest_eigenvalue, mass_scaled_free
+
+    A = mass_scaled_free(model, K)
+    return float(np.sqrt(largest_eigenvalue((0.5 * (A + A.T)).tocsr(), tol=1e-8)))
 
 
 def study(source: str, duration: float) -> dict:

@@ -57,6 +57,37 @@ def max_frequency(model, control, factor: float = 1.0, state=None) -> tuple[floa
     return best, src, idx
 
 
+def mass_scaled_free(model, K):
+    """M^-1/2 K M^-1/2 (CSR) on the free degrees of freedom (not fixed, not in a rigid region, with
+    mass) for the stiffness K (3n, 3n) [N/m], or None with fewer than 2 of them."""
+    import scipy.sparse as sp
+
+    free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
+    m3 = np.repeat(model.mass, 3)
+    free &= m3 > 0
+    idx = np.flatnonzero(free)
+    if len(idx) < 2:
+        return None
+    Dm = sp.diags(1.0 / np.sqrt(m3[idx]))
+    return (Dm @ sp.csr_matrix(K)[idx][:, idx] @ Dm).tocsr()
+
+
+def largest_eigenvalue(A, tol: float = 1e-4) -> float:
+    """The largest eigenvalue of the symmetric A (n, n) (:func:`mass_scaled_free`: the square of the
+    assembled system's highest natural frequency [rad^2/s^2]): dense below 200 rows, else Lanczos
+    (ARPACK) to relative tolerance ``tol`` from a fixed start vector. Raises where ARPACK does not
+    converge."""
+    import scipy.sparse.linalg as spla
+
+    n = A.shape[0]
+    if n < 200:
+        return float(np.linalg.eigvalsh(A.toarray())[-1])
+    # a fixed start vector: ARPACK's default one is random (SciPy >= 1.15 draws it from fresh OS
+    # entropy), which made the step, and so every result, vary in the last bits
+    v0 = np.random.default_rng(0).uniform(-1.0, 1.0, n)
+    return float(spla.eigsh(A, k=1, which="LA", tol=tol, return_eigenvectors=False, ncv=min(n, 40), v0=v0)[0])
+
+
 def frequency_factor(model, K_el) -> float:
     """Calibration factor >= 1 of the element-wise frequency bound against the assembled system.
 
@@ -68,28 +99,12 @@ def frequency_factor(model, K_el) -> float:
     stiffening and mass scaling still act element by element. K_el (3n, 3n): the elements'
     reference tangent.
     """
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    ctrl = model.passive_control()
-    free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
-    m3 = np.repeat(model.mass, 3)
-    free &= m3 > 0
-    idx = np.flatnonzero(free)
-    if len(idx) < 2:
+    A = mass_scaled_free(model, K_el)
+    if A is None:
         return 1.0
-    Dm = sp.diags(1.0 / np.sqrt(m3[idx]))
-    A = (Dm @ sp.csr_matrix(K_el)[idx][:, idx] @ Dm).tocsr()
-    w_bound, _, _ = max_frequency(model, ctrl)
+    w_bound, _, _ = max_frequency(model, model.passive_control())
     try:
-        if len(idx) < 200:
-            lam = float(np.linalg.eigvalsh(A.toarray())[-1])
-        else:
-            # a fixed start vector: ARPACK's default one is random (SciPy >= 1.15 draws it from
-            # fresh OS entropy), which made the step, and so every result, vary in the last bits
-            v0 = np.random.default_rng(0).uniform(-1.0, 1.0, len(idx))
-            lam = float(spla.eigsh(A, k=1, which="LA", tol=1e-4, return_eigenvectors=False, ncv=min(len(idx), 40),
-                                   v0=v0)[0])
+        lam = largest_eigenvalue(A)
     except Exception:  # no convergence: keep the conservative textbook bound x sqrt(3)
         lam = (np.sqrt(3.0) * w_bound) ** 2
     # components (springs) are added in quadrature in max_frequency; calibrate elements only
