@@ -64,6 +64,75 @@ def _damped_residual(bptr, bcol, bval, has_k, alpha, beta, mass, v, f, dt, Cv, r
 
 
 @njit(cache=True)
+def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v_new, rec_nodes, rec_gen, r, dq, c, direct_nodes,
+                          held_dofs, Cv, Cv_new):
+    """Cv_new = C v_new after a central-difference step with the implicit damping, without the full
+    product (CentralDifference's damping-force recursion), all nodal arrays (3n,):
+
+    * at the dofs d = 3 i + a of a node i = rec_nodes[k] whose dofs are free (generalised indices
+      rec_gen[k] + a) and which K0 couples only to free or held nodes, from the step's own
+      equation (M + c C) T dq = r, c = dt / 2, whose row d reads m_i dq + c (C T dq)_d = r_d with
+      (T dq)_d = v_new_d - v_d: Cv_new[d] = Cv[d] + (r[d] - m_i dq) / c;
+    * at the nodes direct_nodes (rigid, prescribed, and the free nodes K0 couples to a rigid or
+      prescribed node, where v_new - v is not T dq), the rows of :func:`_damping_force` of v_new,
+      its operations in its order;
+    * 0 at the held dofs held_dofs (fixed, v = 0: their rows only ever multiply a zero velocity
+      in the energy sums, and the generalised dofs do not read them).
+    """
+    for k in range(held_dofs.shape[0]):
+        Cv_new[held_dofs[k]] = 0.0
+    for k in range(rec_nodes.shape[0]):
+        i = rec_nodes[k]
+        m = mass[i]
+        g = rec_gen[k]
+        for a in range(3):
+            d = 3 * i + a
+            Cv_new[d] = Cv[d] + (r[d] - m * dq[g + a]) / c
+    for p in range(direct_nodes.shape[0]):
+        i = direct_nodes[p]
+        am = alpha * mass[i]
+        c0 = am * v_new[3 * i]
+        c1 = am * v_new[3 * i + 1]
+        c2 = am * v_new[3 * i + 2]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for b in range(bptr[i], bptr[i + 1]):
+            j = 3 * bcol[b]
+            v0, v1, v2 = v_new[j], v_new[j + 1], v_new[j + 2]
+            s0 += bval[b, 0, 0] * v0
+            s0 += bval[b, 0, 1] * v1
+            s0 += bval[b, 0, 2] * v2
+            s1 += bval[b, 1, 0] * v0
+            s1 += bval[b, 1, 1] * v1
+            s1 += bval[b, 1, 2] * v2
+            s2 += bval[b, 2, 0] * v0
+            s2 += bval[b, 2, 1] * v1
+            s2 += bval[b, 2, 2] * v2
+        Cv_new[3 * i] = c0 + beta * s0
+        Cv_new[3 * i + 1] = c1 + beta * s1
+        Cv_new[3 * i + 2] = c2 + beta * s2
+
+
+@njit(cache=True)
+def _scaled_difference(f, Cv, dt, r):
+    """r = (f - Cv) dt, all (3n,) (the second half of :func:`_damped_residual`)."""
+    for d in range(f.shape[0]):
+        r[d] = (f[d] - Cv[d]) * dt
+
+
+@njit(cache=True)
+def _same(a, b):
+    """a == b element by element (a, b (m,) float64; NaN never equal)."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    differ = False
+    for d in range(a.shape[0]):
+        differ |= a[d] != b[d]
+    return not differ
+
+
+@njit(cache=True)
 def _advance(x, v, dq, free_dofs, dt, x_new, v_new):
     """v_new = v, x_new = x, then at the free dofs v_new += dq and x_new += dt v_new (all (3n,))."""
     for d in range(x.shape[0]):

@@ -44,6 +44,10 @@ class CentralDifferenceMemory:
     factor: Factorisation | None = None
     pending: tuple | None = None
     energies: dict = field(default_factory=dict)
+    #: (C v(n+1/2) (n, 3) [N], v(n+1/2) (n, 3) it is of, (step, t) of that state, steps since a full
+    #: product, a spare (n, 3) buffer) left by the last step for the next (the damping-force
+    #: recursion), or None
+    damping_force: tuple | None = None
 
 
 class CentralDifference:
@@ -61,6 +65,9 @@ class CentralDifference:
 
     name = "central_difference"
     Memory = CentralDifferenceMemory
+    #: steps between full products C v when the damping-force recursion runs (its rounding, a few
+    #: ulps a step that the heavily damped modes carry for ~1/xi steps, is then reset)
+    DAMPING_FORCE_REFRESH = 64
 
     def __init__(self, model, damping_treatment: str | None = None, damping: Damping | None = None,
                  stable_step: StableStep | None = None):
@@ -90,6 +97,43 @@ class CentralDifference:
         for rb in model.rigid_bodies:  # the kernels read them as they are
             if not (rb.offsets0.flags.c_contiguous and rb.offsets0.dtype == np.float64):
                 raise ValueError(f"rigid region {rb.name!r}: offsets0 must be C-contiguous float64")
+        self._recursion = self._damping_force_split(model) if self.treatment == "implicit" else None
+
+    def _damping_force_split(self, model):
+        """(nodes (k,) whose C v(n+1/2) follows from the step's own equation, the generalised index
+        of each one's first dof (k,), the nodes (m,) whose rows are computed, the held dofs (h,))
+        for the damping-force recursion (:func:`~._step_kernels._damping_force_update`), or None
+        without a beta K0 term.
+
+        A free dof's row of (M + dt/2 C) T dq = r gives (C T dq)_d; it is (C (v(n+1/2) - v(n-1/2)))_d
+        where T dq is the velocity change at every node K0 couples d to, i.e. unless d's node is
+        coupled to a rigid node (whose velocity is the chord's, with the current rotation) or a
+        prescribed one (whose change is imposed). Those nodes' rows, and every other node with a
+        dof that is not free (rigid, prescribed, partly fixed), are the rows computed; the held
+        dofs (fixed, v = 0) get 0 (returned last, (h,)).
+        """
+        bptr, bcol, _, has_k = self.damping.kernel_operands
+        if not has_k:
+            return None
+        n = model.n_nodes
+        moved = np.zeros(n, bool)  # nodes whose velocity change is not T dq
+        for rb in model.rigid_bodies:
+            moved[rb.nodes] = True
+        for p in model.prescribed:
+            moved[p.nodes] = True
+        all_free = np.zeros(3 * n, bool)
+        all_free[self.dofs.free_dofs] = True
+        all_free = all_free.reshape(n, 3).all(axis=1)
+        rows = np.repeat(np.arange(n), np.diff(bptr))
+        coupled = np.zeros(n, bool)
+        coupled[rows[moved[bcol]]] = True
+        rec_nodes = all_free & ~moved & ~coupled
+        rec = np.flatnonzero(rec_nodes).astype(np.int64)
+        rec_gen = np.searchsorted(self.dofs.free_dofs, 3 * rec).astype(np.int64)  # its three are consecutive
+        held = self.dofs.held.reshape(-1)  # fixed and not prescribed (v = 0)
+        direct = ~rec_nodes & ~self.dofs.held.all(axis=1)
+        held_dofs = np.flatnonzero(held & ~np.repeat(direct, 3)).astype(np.int64)
+        return rec, rec_gen, np.flatnonzero(direct).astype(np.int64), held_dofs
 
     # ----------------------------------------------------------- operators
     def damping_force(self, v: np.ndarray) -> np.ndarray:
@@ -142,8 +186,17 @@ class CentralDifference:
             vps = [p.velocity(th) for p in model.prescribed]
             for p, vp in zip(model.prescribed, vps):
                 dvp[p.nodes] = vp[None, :] - v[p.nodes]
-        Cv, r = self._Cv, self._r
-        self.damping.residual(v, f, dt, Cv, r)  # Cv = C v(n-1/2), r = dt (f - C v) (one kernel)
+        r = self._r
+        # Cv = C v(n-1/2): the last step's recursion when it is of this state's v (compared to the
+        # bit), else the full product; then r = dt (f - C v)
+        rec, kept = self._recursion, mem.damping_force
+        if (rec is not None and kept is not None and kept[2] == (state_in.step, state_in.t)
+                and kept[3] < self.DAMPING_FORCE_REFRESH and SK._same(v.reshape(-1), kept[1].reshape(-1))):
+            Cv, age = kept[0], kept[3]
+            SK._scaled_difference(f.reshape(-1), Cv.reshape(-1), float(dt), r.reshape(-1))
+        else:
+            Cv, age = self._Cv, 0
+            self.damping.residual(v, f, dt, Cv, r)  # Cv = C v(n-1/2), r = dt (f - C v) (one kernel)
         if dvp is not None and np.any(dvp):
             self.damping.subtract_operator(r, dvp, dt / 2 if self.treatment == "implicit" else 0.0)
         dq = op.solve(self.dofs.project(r, state_in))
@@ -171,6 +224,16 @@ class CentralDifference:
         for p in model.prescribed:
             x_new[p.nodes] = model.X[p.nodes] + p.u(t1)
         SK._hold(self._fixed_static, model.X, x_new, v_new)
+        if rec is not None:  # C v(n+1/2) for the next step, from this one's equation
+            if kept is None or kept[0].shape != v.shape:
+                kept = (np.empty_like(v), np.empty_like(v), None, 0, np.empty_like(v))
+            Cv_new, spare = (kept[4], kept[0]) if Cv is kept[0] else (kept[0], kept[4])
+            bptr, bcol, bval, _ = self.damping.kernel_operands
+            SK._damping_force_update(bptr, bcol, bval, self.alpha, self.beta, self.damping.mass, v_new.reshape(-1),
+                                     rec[0], rec[1], r.reshape(-1), dq, 0.5 * dt, rec[2], rec[3], Cv.reshape(-1),
+                                     Cv_new.reshape(-1))
+            np.copyto(kept[1], v_new)
+            mem.damping_force = (Cv_new, kept[1], (state_in.step + 1, t1), age + 1, spare)
 
         # energy bookkeeping: damping dissipation with the averaged velocity; work of the
         # non-conservative components (fibers, contact multipliers) and of prescribed nodes
