@@ -199,3 +199,43 @@ def test_rigid_normal_equations_kernel_equals_the_block_formula():
     B = rigid_block(x[nodes] - com)
     np.testing.assert_allclose(M, _rigid_mass(mass[nodes], B), rtol=1e-13, atol=1e-20)
     np.testing.assert_allclose(rhs, np.einsum("k,kia,ki->a", mass[nodes], B, a[nodes]), rtol=1e-13, atol=1e-20)
+
+
+def test_lambda_kernel_reads_the_delay_buffer_as_delay_buffer_does():
+    """The kernel's delayed lengths and rates (the ring's rows and time steps found once per call
+    for all fibers, control/_kernels._rate_plan) are DelayBuffer.sample's and rate's bit for bit,
+    on rings that wrap, before and after the run's start is dropped, at stored times, between
+    them, before the first and after the newest."""
+    from tongue_fem.control import _kernels as LK
+    from tongue_fem.control.delay_buffer import DelayBuffer
+
+    rng = np.random.default_rng(11)
+    nf, nm = 40, 4
+    checked = 0
+    for trial in range(120):
+        cap = int(rng.integers(2, 30))
+        buf = DelayBuffer(cap, nf)
+        t = float(rng.uniform(0.0, 1.0))
+        for _ in range(int(rng.integers(1, 2 * cap + 2))):
+            buf.push(t, rng.standard_normal(nf))
+            t += float(rng.uniform(1e-4, 3e-4))
+        ts, _ = buf.history()
+        for td in (ts[0] - 1e-3, ts[-1] + 1e-3, ts[int(rng.integers(0, len(ts)))], float(rng.uniform(ts[0], ts[-1]))):
+            try:
+                l_ref, r_ref = buf.sample(td), buf.rate(td)
+            except Exception:  # before the oldest kept sample of a ring that dropped the start
+                continue
+            l_del, r_del = np.empty(nf), np.empty(nf)
+            x, v = rng.standard_normal((10, 3)), rng.standard_normal((10, 3))
+            seg = rng.integers(0, 10, (nf, 2)).astype(np.int64)
+            ok = LK._lambda_update(
+                buf._t, buf._v, buf._start, len(buf), buf.overwritten, td, np.zeros(nf), 0.01, 112.0, np.ones(nf),
+                np.full(nf, 0.03), False, 0.8, 0.5, 0.1, 2.0, 0.01, True, 1.2, x, v, seg, np.arange(nf, dtype=np.int64),
+                2, 0.0, np.zeros(nf), np.zeros(nf), 0.0, False, rng.integers(0, nm, nf).astype(np.int64), np.ones(nm),
+                3.0, False, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), l_del, r_del,
+                np.empty(nf), np.empty(nf), np.empty(nf), np.empty(nm), np.empty(nm), np.ones(1))
+            assert ok
+            assert l_del.tobytes() == np.asarray(l_ref, float).tobytes(), (trial, td)
+            assert r_del.tobytes() == np.asarray(r_ref, float).tobytes(), (trial, td)
+            checked += 1
+    assert checked > 300

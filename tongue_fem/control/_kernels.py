@@ -50,22 +50,37 @@ def _phys(start, cap, i):
 
 
 @njit(cache=True)
-def _node_rate(bt, bv, start, cap, n, overwritten, i, c):
-    """DelayBuffer._node_rate of channel c at stored sample i."""
+def _rate_plan(bt, start, cap, n, overwritten, i):
+    """What DelayBuffer._node_rate at stored sample i needs besides the channel's values, the same
+    for every channel: (kind, j0, j1, j2, a, b, den) with kind 0 a zero rate, 1 the three-point
+    rate (a bv[j2] - b bv[j0] + (b - a) bv[j1]) / den (a = h1^2, b = h2^2, den = h1 h2 (h1 + h2)),
+    2 the two-point rate (bv[j1] - bv[j0]) / den; physical rows j (the ring's modulo once per call,
+    not per channel)."""
     if n < 2:
-        return 0.0
+        return 0, 0, 0, 0, 0.0, 0.0, 1.0
     if 0 < i < n - 1:
         jm, j0, jp = _phys(start, cap, i - 1), _phys(start, cap, i), _phys(start, cap, i + 1)
         h1 = bt[j0] - bt[jm]
         h2 = bt[jp] - bt[j0]
-        return (h1 * h1 * bv[jp, c] - h2 * h2 * bv[jm, c] + (h2 * h2 - h1 * h1) * bv[j0, c]) / (h1 * h2 * (h1 + h2))
+        return 1, jm, j0, jp, h1 * h1, h2 * h2, h1 * h2 * (h1 + h2)
     if i == n - 1:
         j0, jm = _phys(start, cap, i), _phys(start, cap, i - 1)
-        return (bv[j0, c] - bv[jm, c]) / (bt[j0] - bt[jm])
+        return 2, jm, j0, 0, 0.0, 0.0, bt[j0] - bt[jm]
     if not overwritten:
-        return 0.0
+        return 0, 0, 0, 0, 0.0, 0.0, 1.0
     j0, j1 = _phys(start, cap, 0), _phys(start, cap, 1)
-    return (bv[j1, c] - bv[j0, c]) / (bt[j1] - bt[j0])
+    return 2, j0, j1, 0, 0.0, 0.0, bt[j1] - bt[j0]
+
+
+@njit(cache=True, inline="always")
+def _node_rate(bv, kind, j0, j1, j2, a, b, den, c):
+    """DelayBuffer._node_rate of channel c at the sample of the plan (:func:`_rate_plan`), its
+    operations in its order."""
+    if kind == 0:
+        return 0.0
+    if kind == 1:
+        return (a * bv[j2, c] - b * bv[j0, c] + (b - a) * bv[j1, c]) / den
+    return (bv[j1, c] - bv[j0, c]) / den
 
 
 @njit(cache=True)
@@ -102,20 +117,28 @@ def _lambda_update(bt, bv, start, count, overwritten, td, lam, mu, c, rho, rest,
         tb = bt[_phys(start, cap, hi)]
         i0 = lo
         w = (td - ta) / (tb - ta)
-    # sample and rate at td
-    for k in range(nf):
-        if i0 < 0:
-            l_del[k] = bv[_phys(start, cap, 0), k]
+    # sample and rate at td (the rows and the rates' time steps found once for all fibers)
+    if i0 < 0:
+        q0 = _phys(start, cap, 0)
+        for k in range(nf):
+            l_del[k] = bv[q0, k]
             rate_del[k] = 0.0
-        elif w == 0.0:
-            l_del[k] = bv[_phys(start, cap, i0), k]
-            rate_del[k] = _node_rate(bt, bv, start, cap, n, overwritten, i0, k)
-        else:
-            pa = bv[_phys(start, cap, i0), k]
-            pb = bv[_phys(start, cap, i0 + 1), k]
+    elif w == 0.0:
+        q0 = _phys(start, cap, i0)
+        ka, a0, a1, a2, aa, ab, ad = _rate_plan(bt, start, cap, n, overwritten, i0)
+        for k in range(nf):
+            l_del[k] = bv[q0, k]
+            rate_del[k] = _node_rate(bv, ka, a0, a1, a2, aa, ab, ad, k)
+    else:
+        q0, q1 = _phys(start, cap, i0), _phys(start, cap, i0 + 1)
+        ka, a0, a1, a2, aa, ab, ad = _rate_plan(bt, start, cap, n, overwritten, i0)
+        kb, b0, b1, b2, ba, bb, bd = _rate_plan(bt, start, cap, n, overwritten, i0 + 1)
+        for k in range(nf):
+            pa = bv[q0, k]
+            pb = bv[q1, k]
             l_del[k] = pa + w * (pb - pa)
-            ra = _node_rate(bt, bv, start, cap, n, overwritten, i0, k)
-            rb = _node_rate(bt, bv, start, cap, n, overwritten, i0 + 1, k)
+            ra = _node_rate(bv, ka, a0, a1, a2, aa, ab, ad, k)
+            rb = _node_rate(bv, kb, b0, b1, b2, ba, bb, bd, k)
             rate_del[k] = ra + w * (rb - ra)
     # eq. 1
     for k in range(nf):
