@@ -119,3 +119,15 @@ def _max_distance(x, X):
         if d > best:
             best = d
     return best
+
+
+@njit(cache=True)
+def _same(a, b):
+    """``np.array_equal(a, b)`` for two 1-D float64 arrays (NaN never equal), without NumPy's
+    temporary and its Python layer."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    differ = False
+    for d in range(a.shape[0]):
+        differ |= a[d] != b[d]
+    return not differ

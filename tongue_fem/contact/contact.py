@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._sums import _same
 from ..mesh.surface import TriangleSurface
 from ..protocols import Component
 from . import _kernels as CK
@@ -151,7 +152,7 @@ class Contact(Component):
         ks = sts[0].k_scale if sts else None
         scale = control.element_scale
         if ks is not None and all(st.k is not None and st.k_scale is ks for st in sts):
-            if ks.shape == scale.shape and _equal(ks, scale):
+            if ks.shape == scale.shape and ks.ndim == 1 and _same(ks, np.ascontiguousarray(scale, np.float64)):
                 return [st.k for st in sts]
         k = self.penalty.stiffness_all(model, control)
         copy = np.array(scale, dtype=float)

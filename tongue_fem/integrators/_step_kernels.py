@@ -122,17 +122,6 @@ def _scaled_difference(f, Cv, dt, r):
 
 
 @njit(cache=True)
-def _same(a, b):
-    """a == b element by element (a, b (m,) float64; NaN never equal)."""
-    if a.shape[0] != b.shape[0]:
-        return False
-    differ = False
-    for d in range(a.shape[0]):
-        differ |= a[d] != b[d]
-    return not differ
-
-
-@njit(cache=True)
 def _advance(x, v, dq, free_dofs, dt, x_new, v_new):
     """v_new = v, x_new = x, then at the free dofs v_new += dq and x_new += dt v_new (all (3n,))."""
     for d in range(x.shape[0]):

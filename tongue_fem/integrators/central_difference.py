@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._sums import _same
 from ..errors import SimulationError
 from ..run_memory import memory_of
 from ..stable_step import StableStep, frequency_factor
@@ -191,7 +192,7 @@ class CentralDifference:
         # bit), else the full product; then r = dt (f - C v)
         rec, kept = self._recursion, mem.damping_force
         if (rec is not None and kept is not None and kept[2] == (state_in.step, state_in.t)
-                and kept[3] < self.DAMPING_FORCE_REFRESH and SK._same(v.reshape(-1), kept[1].reshape(-1))):
+                and kept[3] < self.DAMPING_FORCE_REFRESH and _same(v.reshape(-1), kept[1].reshape(-1))):
             Cv, age = kept[0], kept[3]
             SK._scaled_difference(f.reshape(-1), Cv.reshape(-1), float(dt), r.reshape(-1))
         else:
