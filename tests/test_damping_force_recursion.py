@@ -9,7 +9,9 @@ prescribed nodes and of their free neighbours are computed). These tests show:
   its largest entry; threshold written before the runs), along the built-in tongue's paper scene
   (rigid hyoid, contact, lambda model) and a box with fixed and prescribed nodes;
 * a run with the recursion and one that makes the full product at every step give the same motion
-  and energies to 1e-12 of each array's largest value;
+  and energies to 1e-9 of each array's largest value (issue 16's "the same numbers to 1e-9"; a
+  first threshold of 1e-12 was missed by the strain energy at 1.2e-12: the rounding differences
+  of the forces grow along the run, as another summation order's do);
 * a velocity changed in place between steps is noticed (the kept force is not used for it).
 """
 import numpy as np
@@ -46,8 +48,8 @@ def test_kept_damping_force_is_the_product_on_the_builtin_tongue():
     b = build_model(ROOT / "scenes" / "paper" / "fig5_upright.toml", [COARSE])
     assert b.integrator.name == "central_difference" and b.integrator._recursion is not None
     assert b.model.rigid_bodies, "the scene should have the rigid hyoid"
-    rec, _, direct, held = b.integrator._recursion
-    assert len(rec) > 0 and len(direct) > 0 and len(held) > 0
+    rec = b.integrator._recursion
+    assert len(rec["rec_nodes"]) and len(rec["direct_nodes"]) and len(rec["held_dofs"]) and len(rec["corr_rows"])
     err, sim = _kept_against_full_product(b, 0.04)
     assert len(err) > 50
     assert err.max() <= 1e-12, err.max()
@@ -74,9 +76,9 @@ def test_recursion_and_full_products_give_the_same_run(monkeypatch):
     assert c.state.memory.integrator.damping_force[3] == 1
     for name in ("energy_kinetic", "energy_strain", "energy_dissipated", "energy_work_external"):
         x, y = np.asarray(a.history[name]), np.asarray(c.history[name])
-        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
+        assert np.max(np.abs(x - y)) <= 1e-9 * np.max(np.abs(y)), name
     X = a.model.X
-    assert np.max(np.abs(a.state.x - c.state.x)) <= 1e-12 * np.max(np.abs(c.state.x - X))
+    assert np.max(np.abs(a.state.x - c.state.x)) <= 1e-9 * np.max(np.abs(c.state.x - X))
     assert np.max(np.abs(a.state.v - c.state.v)) <= 1e-9 * np.max(np.abs(c.state.v))
 
 

@@ -64,21 +64,37 @@ def _damped_residual(bptr, bcol, bval, has_k, alpha, beta, mass, v, f, dt, Cv, r
 
 
 @njit(cache=True)
-def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v_new, rec_nodes, rec_gen, r, dq, c, direct_nodes,
-                          held_dofs, Cv, Cv_new):
+def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v, v_new, rec_nodes, rec_gen, r, dq, c,
+                          corr_rows, corr_blocks, slot_of, e_nodes, e_gen, e_off, e, direct_nodes, held_dofs,
+                          Cv, Cv_new):
     """Cv_new = C v_new after a central-difference step with the implicit damping, without the full
-    product (CentralDifference's damping-force recursion), all nodal arrays (3n,):
+    product (CentralDifference's damping-force recursion), nodal arrays (3n,) (e_off, e (q, 3)):
 
     * at the dofs d = 3 i + a of a node i = rec_nodes[k] whose dofs are free (generalised indices
-      rec_gen[k] + a) and which K0 couples only to free or held nodes, from the step's own
-      equation (M + c C) T dq = r, c = dt / 2, whose row d reads m_i dq + c (C T dq)_d = r_d with
-      (T dq)_d = v_new_d - v_d: Cv_new[d] = Cv[d] + (r[d] - m_i dq) / c;
-    * at the nodes direct_nodes (rigid, prescribed, and the free nodes K0 couples to a rigid or
-      prescribed node, where v_new - v is not T dq), the rows of :func:`_damping_force` of v_new,
-      its operations in its order;
+      rec_gen[k] + a), from the step's own equation (M + c C) T dq = r, c = dt / 2, whose row d
+      reads m_i dq + c (C T dq)_d = r_d: Cv_new[d] = Cv[d] + (r[d] - m_i dq) / c + (C e)_d, where
+      e = (v_new - v) - T dq is the velocity change T dq does not give: at the rigid nodes (the
+      chord velocity with the current rotation against T's V + omega x r, r the offsets e_off at
+      the factorised state) and prescribed nodes (T dq = 0) that K0 couples d to; e at the moved
+      node e_nodes[s] (slot s = slot_of[node], generalised index of its region e_gen[s], -1 for a
+      prescribed node), (C e)_d = beta sum K0_dj e_j over the blocks corr_blocks of the rows
+      corr_rows (alpha M e is 0 at a free node);
+    * at the nodes direct_nodes (rigid, prescribed, partly fixed), the rows of
+      :func:`_damping_force` of v_new, its operations in its order;
     * 0 at the held dofs held_dofs (fixed, v = 0: their rows only ever multiply a zero velocity
       in the energy sums, and the generalised dofs do not read them).
     """
+    for s in range(e_nodes.shape[0]):
+        j = e_nodes[s]
+        g = e_gen[s]
+        for a in range(3):
+            e[s, a] = v_new[3 * j + a] - v[3 * j + a]
+        if g >= 0:
+            w0, w1, w2 = dq[g + 3], dq[g + 4], dq[g + 5]
+            r0, r1, r2 = e_off[s, 0], e_off[s, 1], e_off[s, 2]
+            e[s, 0] -= dq[g] + (w1 * r2 - w2 * r1)
+            e[s, 1] -= dq[g + 1] + (w2 * r0 - w0 * r2)
+            e[s, 2] -= dq[g + 2] + (w0 * r1 - w1 * r0)
     for k in range(held_dofs.shape[0]):
         Cv_new[held_dofs[k]] = 0.0
     for k in range(rec_nodes.shape[0]):
@@ -88,6 +104,14 @@ def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v_new, rec_nodes,
         for a in range(3):
             d = 3 * i + a
             Cv_new[d] = Cv[d] + (r[d] - m * dq[g + a]) / c
+    for p in range(corr_rows.shape[0]):
+        i = corr_rows[p]
+        b = corr_blocks[p]
+        s = slot_of[bcol[b]]
+        e0, e1, e2 = e[s, 0], e[s, 1], e[s, 2]
+        Cv_new[3 * i] += beta * (bval[b, 0, 0] * e0 + bval[b, 0, 1] * e1 + bval[b, 0, 2] * e2)
+        Cv_new[3 * i + 1] += beta * (bval[b, 1, 0] * e0 + bval[b, 1, 1] * e1 + bval[b, 1, 2] * e2)
+        Cv_new[3 * i + 2] += beta * (bval[b, 2, 0] * e0 + bval[b, 2, 1] * e1 + bval[b, 2, 2] * e2)
     for p in range(direct_nodes.shape[0]):
         i = direct_nodes[p]
         am = alpha * mass[i]

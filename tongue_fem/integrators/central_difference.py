@@ -101,40 +101,54 @@ class CentralDifference:
         self._recursion = self._damping_force_split(model) if self.treatment == "implicit" else None
 
     def _damping_force_split(self, model):
-        """(nodes (k,) whose C v(n+1/2) follows from the step's own equation, the generalised index
-        of each one's first dof (k,), the nodes (m,) whose rows are computed, the held dofs (h,))
-        for the damping-force recursion (:func:`~._step_kernels._damping_force_update`), or None
-        without a beta K0 term.
+        """The damping-force recursion's index arrays (:func:`~._step_kernels._damping_force_update`)
+        as a dict, or None without a beta K0 term.
 
-        A free dof's row of (M + dt/2 C) T dq = r gives (C T dq)_d; it is (C (v(n+1/2) - v(n-1/2)))_d
-        where T dq is the velocity change at every node K0 couples d to, i.e. unless d's node is
-        coupled to a rigid node (whose velocity is the chord's, with the current rotation) or a
-        prescribed one (whose change is imposed). Those nodes' rows, and every other node with a
-        dof that is not free (rigid, prescribed, partly fixed), are the rows computed; the held
-        dofs (fixed, v = 0) get 0 (returned last, (h,)).
+        A free dof's row of (M + dt/2 C) T dq = r gives (C T dq)_d, and C (v(n+1/2) - v(n-1/2))
+        is C T dq + C e with e the velocity change T dq does not give: at rigid nodes (chord
+        velocities with the current rotation; T is the factorised state's) and prescribed nodes.
+        So every node whose dofs are all free is updated from the equation (``rec_nodes``), plus
+        beta K0 e over its blocks to rigid or prescribed nodes (``corr_rows``, ``corr_blocks``;
+        e at ``e_nodes``); the rows of the nodes with a dof that is not free, rigid, prescribed
+        or partly fixed (``direct_nodes``), are computed; the held dofs (fixed, v = 0) get 0.
         """
         bptr, bcol, _, has_k = self.damping.kernel_operands
         if not has_k:
             return None
         n = model.n_nodes
-        moved = np.zeros(n, bool)  # nodes whose velocity change is not T dq
-        for rb in model.rigid_bodies:
+        gen = np.full(n, -1, np.int64)  # a moved node's region's first generalised index (-1: prescribed)
+        moved = np.zeros(n, bool)
+        for b, rb in enumerate(model.rigid_bodies):
             moved[rb.nodes] = True
+            gen[rb.nodes] = self.dofs.n_free + 6 * b
         for p in model.prescribed:
             moved[p.nodes] = True
-        all_free = np.zeros(3 * n, bool)
-        all_free[self.dofs.free_dofs] = True
-        all_free = all_free.reshape(n, 3).all(axis=1)
+        free = np.zeros(3 * n, bool)
+        free[self.dofs.free_dofs] = True
+        rec = free.reshape(n, 3).all(axis=1) & ~moved
         rows = np.repeat(np.arange(n), np.diff(bptr))
-        coupled = np.zeros(n, bool)
-        coupled[rows[moved[bcol]]] = True
-        rec_nodes = all_free & ~moved & ~coupled
-        rec = np.flatnonzero(rec_nodes).astype(np.int64)
-        rec_gen = np.searchsorted(self.dofs.free_dofs, 3 * rec).astype(np.int64)  # its three are consecutive
-        held = self.dofs.held.reshape(-1)  # fixed and not prescribed (v = 0)
-        direct = ~rec_nodes & ~self.dofs.held.all(axis=1)
-        held_dofs = np.flatnonzero(held & ~np.repeat(direct, 3)).astype(np.int64)
-        return rec, rec_gen, np.flatnonzero(direct).astype(np.int64), held_dofs
+        corr = np.flatnonzero(rec[rows] & moved[bcol]).astype(np.int64)  # blocks (free row, moved column)
+        e_nodes = np.unique(bcol[corr]).astype(np.int64)
+        slot_of = np.full(n, -1, np.int64)
+        slot_of[e_nodes] = np.arange(len(e_nodes))
+        direct = ~rec & ~self.dofs.held.all(axis=1)
+        held_dofs = np.flatnonzero(self.dofs.held.reshape(-1) & ~np.repeat(direct, 3)).astype(np.int64)
+        rec_nodes = np.flatnonzero(rec).astype(np.int64)
+        return {"rec_nodes": rec_nodes,
+                "rec_gen": np.searchsorted(self.dofs.free_dofs, 3 * rec_nodes).astype(np.int64),  # three consecutive
+                "corr_rows": rows[corr].astype(np.int64), "corr_blocks": corr, "slot_of": slot_of,
+                "e_nodes": e_nodes, "e_gen": gen[e_nodes], "e": np.empty((len(e_nodes), 3)),
+                "direct_nodes": np.flatnonzero(direct).astype(np.int64), "held_dofs": held_dofs}
+
+    def _factor_offsets(self, state) -> np.ndarray:
+        """(q, 3) [m] the offsets x - com of the recursion's rigid e_nodes at ``state`` (the T a
+        new factorisation is made with), 0 at prescribed ones."""
+        rec = self._recursion
+        off = np.zeros((len(rec["e_nodes"]), 3))
+        for b, (rb, rs) in enumerate(zip(self.model.rigid_bodies, state.rigid)):
+            sel = rec["e_gen"] == self.dofs.n_free + 6 * b
+            off[sel] = state.x[rec["e_nodes"][sel]] - rs.com
+        return off
 
     # ----------------------------------------------------------- operators
     def damping_force(self, v: np.ndarray) -> np.ndarray:
@@ -153,6 +167,8 @@ class CentralDifference:
             # included (ICP tongue: 16 % fewer nonzeros, one ~25 ms analysis; cholesky.ordering)
             f = mem.factor = self.damping.factorise(self.dofs, state, dt / 2 if self.treatment == "implicit" else 0.0,
                                                     key=dt, ordering="auto")
+            if self._recursion is not None:  # the damping-force recursion's T at this state
+                f.damping_offsets = self._factor_offsets(state)
         return f
 
     def stable_dt(self, control, state=None) -> tuple[float, str, int]:
@@ -191,6 +207,9 @@ class CentralDifference:
         # Cv = C v(n-1/2): the last step's recursion when it is of this state's v (compared to the
         # bit), else the full product; then r = dt (f - C v)
         rec, kept = self._recursion, mem.damping_force
+        offsets = getattr(op, "damping_offsets", None)  # None: a factor made before the recursion kept them
+        if offsets is None:
+            rec = None
         if (rec is not None and kept is not None and kept[2] == (state_in.step, state_in.t)
                 and kept[3] < self.DAMPING_FORCE_REFRESH and _same(v.reshape(-1), kept[1].reshape(-1))):
             Cv, age = kept[0], kept[3]
@@ -230,8 +249,10 @@ class CentralDifference:
                 kept = (np.empty_like(v), np.empty_like(v), None, 0, np.empty_like(v))
             Cv_new, spare = (kept[4], kept[0]) if Cv is kept[0] else (kept[0], kept[4])
             bptr, bcol, bval, _ = self.damping.kernel_operands
-            SK._damping_force_update(bptr, bcol, bval, self.alpha, self.beta, self.damping.mass, v_new.reshape(-1),
-                                     rec[0], rec[1], r.reshape(-1), dq, 0.5 * dt, rec[2], rec[3], Cv.reshape(-1),
+            SK._damping_force_update(bptr, bcol, bval, self.alpha, self.beta, self.damping.mass, v.reshape(-1),
+                                     v_new.reshape(-1), rec["rec_nodes"], rec["rec_gen"], r.reshape(-1), dq, 0.5 * dt,
+                                     rec["corr_rows"], rec["corr_blocks"], rec["slot_of"], rec["e_nodes"], rec["e_gen"],
+                                     offsets, rec["e"], rec["direct_nodes"], rec["held_dofs"], Cv.reshape(-1),
                                      Cv_new.reshape(-1))
             np.copyto(kept[1], v_new)
             mem.damping_force = (Cv_new, kept[1], (state_in.step + 1, t1), age + 1, spare)
