@@ -73,7 +73,10 @@ def open_client(scheduler=None, workers: int | None = None, threads: int | None 
         try:
             with Client(cluster, set_as_default=False) as client:
                 client.register_plugin(_driver_owns_ctrl_c(), name="tongue-sweep-sigint")
-                yield client
+                try:
+                    yield client
+                finally:  # the cluster closes next (a SIGTERM, a Ctrl-C or the end of the sweep)
+                    _mute_workers(client)
         finally:
             cluster.close()
         return
@@ -104,18 +107,40 @@ def _driver_owns_ctrl_c():
                 signal.signal(signal.SIGINT, _quiet_after_ctrl_c)
 
     def _quiet_after_ctrl_c(signum, frame):
-        """Ignore the Ctrl-C, and from now on keep this worker's shutdown noise (a heartbeat to a
-        scheduler the driver is closing, comms cut mid-message) off the user's terminal: the driver
-        reports the outcome. Errors a user must see still come through at CRITICAL."""
-        import logging
-
-        for name in ("distributed", "tornado", "asyncio"):
-            logger = logging.getLogger(name)
-            logger.setLevel(logging.CRITICAL)
-            for handler in logger.handlers:
-                handler.setLevel(logging.CRITICAL)
+        """Ignore the Ctrl-C, and mute this worker's shutdown logging (:func:`_mute_worker_logging`)."""
+        _mute_worker_logging()
 
     return DriverOwnsCtrlC()
+
+
+def _mute_worker_logging() -> None:
+    """On a worker: from now on keep its shutdown noise (a heartbeat to a scheduler the driver is
+    closing, comms cut mid-message, with their tracebacks) off the user's terminal; the driver
+    reports the outcome. Errors a user must see still come through at CRITICAL."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logger = logging.getLogger(name)
+        logger.setLevel(logging.CRITICAL)
+        for handler in logger.handlers:
+            handler.setLevel(logging.CRITICAL)
+
+
+def _mute_workers(client, timeout_s: float = 5.0) -> None:
+    """Mute the local workers' shutdown logging before their cluster closes: a SIGTERM to the
+    driver alone (a batch scheduler's) reaches no worker, so their SIGINT handler cannot do it.
+    Waits at most ``timeout_s`` (a worker that does not answer is closed anyway)."""
+    import threading
+
+    def run():
+        try:
+            client.run(_mute_worker_logging, on_error="ignore")
+        except Exception:  # the cluster is going away: nothing to mute
+            pass
+
+    t = threading.Thread(target=run, name="tongue-sweep-mute-workers", daemon=True)
+    t.start()
+    t.join(timeout_s)
 
 
 def _capacity(client) -> int:
