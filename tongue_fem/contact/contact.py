@@ -179,7 +179,11 @@ class Contact(Component):
             # the last query's arrays are the cache's: written again in place (no new arrays)
             xs = st.cache_x
             CK._gather_rows(x, nodes, xs)
-            q = target.query(xs, cache=st.search, out=st.cache_q)
+            q = st.cache_q
+            if len(st.search) == len(nodes) and len(q.gap) == len(nodes):  # what query() would check
+                target.query_cached_into(xs, st.search, q)
+            else:
+                q = target.query(xs, cache=st.search, out=q)
         else:
             xs = x[nodes]
             q = target.query(xs, cache=st.search)

@@ -375,6 +375,22 @@ class TriangleSurface:
         # the kernels mark an active point with gap > rc FAR (gap inf, normal 0, triangle -1)
         return out if out is not None else Query(gap, normal, closest, status, tri)
 
+    def query_cached_into(self, points: np.ndarray, cache: QueryCache, out: Query) -> Query:
+        """:meth:`query` with ``cache`` and ``out`` and the surface's own radius and max_depth (the
+        same results, written into ``out``), for a caller that holds them for these points and has
+        checked them once: points (k, 3) C-contiguous float64, ``cache`` and ``out`` of length k
+        (a contact pair's search at every step, without the argument handling of :meth:`query`)."""
+        ops = self.__dict__.get("_grid_operands")
+        if ops is None:  # the kernel's surface operands, as query() passes them without radius / max_depth
+            r = self.radius
+            ops = self._grid_operands = (
+                self.vertices, self.triangles, self.face_normals, self.edge_normals, self.edge_boundary,
+                self.vertex_normals, self.vertex_boundary, r, min(self.max_depth, r), self.cutoff, self.grid_origin,
+                self.cell_size, self.grid_dims, self._start, self._items)
+        K._query_grid_cached(points, *ops, cache.p0, cache.cell, cache.triangle, cache.distance, cache.next,
+                             cache.stats, out.gap, out.normal, out.closest, out.triangle, out.status)
+        return out
+
     def gap(self, points):
         q = self.query(points)
         return q.gap, q.normal, q.closest
