@@ -9,7 +9,9 @@ Scheme (half-step velocities, lumped mass M, Rayleigh C = alpha M + beta K0):
 
   solved as (M + dt/2 C) dv = dt (f(x(n)) - C v(n-1/2)) with the sparse operator factorised once
   per step size (K0 = stiffness at the reference state). For a linear system the amplification
-  matrix then has the undamped limit dt <= 2 / w_max for any alpha, beta >= 0.
+  matrix then has the undamped limit dt <= 2 / w_max for any alpha, beta >= 0. The next step's
+  C v(n+1/2) follows from this step's equation (``_damping_force_split``; the full product every
+  ``DAMPING_FORCE_REFRESH`` steps and whenever the next v is not the one it was made for).
 * ``explicit`` damping: the damping force uses v(n-1/2); M is diagonal so no solve is needed, but
   the limit drops to dt <= (2 / w)(sqrt(1 + xi^2) - xi), xi = alpha / (2 w) + beta w / 2.
 
@@ -109,8 +111,8 @@ class CentralDifference:
         velocities with the current rotation; T is the factorised state's) and prescribed nodes.
         So every node whose dofs are all free is updated from the equation (``rec_nodes``), plus
         beta K0 e over its blocks to rigid or prescribed nodes (``corr_rows``, ``corr_blocks``;
-        e at ``e_nodes``); the rows of the nodes with a dof that is not free, rigid, prescribed
-        or partly fixed (``direct_nodes``), are computed; the held dofs (fixed, v = 0) get 0.
+        e at ``e_nodes``); the rows of the rigid, prescribed and partly fixed nodes
+        (``direct_nodes``) are computed; the dofs of the held nodes (fixed, v = 0) get 0.
         """
         bptr, bcol, _, has_k = self.damping.kernel_operands
         if not has_k:
