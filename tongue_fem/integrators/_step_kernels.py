@@ -16,6 +16,37 @@ from .._sums import _np_sum
 from ._kernels import _project, _weighted_sq_norm
 
 
+@njit(cache=True, inline="always")
+def _damping_row(bptr, bcol, bval, has_k, alpha, beta, mass, v, i, out):
+    """Node i's three rows of C v (:func:`_damping_force`) into out[3 i:3 i + 3]."""
+    am = alpha * mass[i]
+    c0 = am * v[3 * i]
+    c1 = am * v[3 * i + 1]
+    c2 = am * v[3 * i + 2]
+    if has_k:
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for b in range(bptr[i], bptr[i + 1]):
+            j = 3 * bcol[b]
+            v0, v1, v2 = v[j], v[j + 1], v[j + 2]
+            s0 += bval[b, 0, 0] * v0
+            s0 += bval[b, 0, 1] * v1
+            s0 += bval[b, 0, 2] * v2
+            s1 += bval[b, 1, 0] * v0
+            s1 += bval[b, 1, 1] * v1
+            s1 += bval[b, 1, 2] * v2
+            s2 += bval[b, 2, 0] * v0
+            s2 += bval[b, 2, 1] * v1
+            s2 += bval[b, 2, 2] * v2
+        c0 = c0 + beta * s0
+        c1 = c1 + beta * s1
+        c2 = c2 + beta * s2
+    out[3 * i] = c0
+    out[3 * i + 1] = c1
+    out[3 * i + 2] = c2
+
+
 @njit(cache=True)
 def _damping_force(bptr, bcol, bval, has_k, alpha, beta, mass, v, out):
     """out = C v = (alpha m_i) v + beta K0 v (Damping.force), v and out (3n,).
@@ -25,34 +56,8 @@ def _damping_force(bptr, bcol, bval, has_k, alpha, beta, mass, v, out):
     csr_matvec does on the sorted CSR matrix (a block's structural zeros add 0.0, which leaves a
     finite sum unchanged): the same bits with one column index per nine entries.
     """
-    n = mass.shape[0]
-    for i in range(n):
-        am = alpha * mass[i]
-        c0 = am * v[3 * i]
-        c1 = am * v[3 * i + 1]
-        c2 = am * v[3 * i + 2]
-        if has_k:
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            for b in range(bptr[i], bptr[i + 1]):
-                j = 3 * bcol[b]
-                v0, v1, v2 = v[j], v[j + 1], v[j + 2]
-                s0 += bval[b, 0, 0] * v0
-                s0 += bval[b, 0, 1] * v1
-                s0 += bval[b, 0, 2] * v2
-                s1 += bval[b, 1, 0] * v0
-                s1 += bval[b, 1, 1] * v1
-                s1 += bval[b, 1, 2] * v2
-                s2 += bval[b, 2, 0] * v0
-                s2 += bval[b, 2, 1] * v1
-                s2 += bval[b, 2, 2] * v2
-            c0 = c0 + beta * s0
-            c1 = c1 + beta * s1
-            c2 = c2 + beta * s2
-        out[3 * i] = c0
-        out[3 * i + 1] = c1
-        out[3 * i + 2] = c2
+    for i in range(mass.shape[0]):
+        _damping_row(bptr, bcol, bval, has_k, alpha, beta, mass, v, i, out)
 
 
 @njit(cache=True)
@@ -113,29 +118,7 @@ def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v, v_new, rec_nod
         Cv_new[3 * i + 1] += beta * (bval[b, 1, 0] * e0 + bval[b, 1, 1] * e1 + bval[b, 1, 2] * e2)
         Cv_new[3 * i + 2] += beta * (bval[b, 2, 0] * e0 + bval[b, 2, 1] * e1 + bval[b, 2, 2] * e2)
     for p in range(direct_nodes.shape[0]):
-        i = direct_nodes[p]
-        am = alpha * mass[i]
-        c0 = am * v_new[3 * i]
-        c1 = am * v_new[3 * i + 1]
-        c2 = am * v_new[3 * i + 2]
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for b in range(bptr[i], bptr[i + 1]):
-            j = 3 * bcol[b]
-            v0, v1, v2 = v_new[j], v_new[j + 1], v_new[j + 2]
-            s0 += bval[b, 0, 0] * v0
-            s0 += bval[b, 0, 1] * v1
-            s0 += bval[b, 0, 2] * v2
-            s1 += bval[b, 1, 0] * v0
-            s1 += bval[b, 1, 1] * v1
-            s1 += bval[b, 1, 2] * v2
-            s2 += bval[b, 2, 0] * v0
-            s2 += bval[b, 2, 1] * v1
-            s2 += bval[b, 2, 2] * v2
-        Cv_new[3 * i] = c0 + beta * s0
-        Cv_new[3 * i + 1] = c1 + beta * s1
-        Cv_new[3 * i + 2] = c2 + beta * s2
+        _damping_row(bptr, bcol, bval, True, alpha, beta, mass, v_new, direct_nodes[p], Cv_new)
 
 
 @njit(cache=True)
