@@ -61,11 +61,17 @@ def _damping_force(bptr, bcol, bval, has_k, alpha, beta, mass, v, out):
 
 
 @njit(cache=True)
+def _scaled_difference(f, Cv, dt, r):
+    """r = (f - Cv) dt, all (3n,): the explicit step's right-hand side from its damping force."""
+    for d in range(f.shape[0]):
+        r[d] = (f[d] - Cv[d]) * dt
+
+
+@njit(cache=True)
 def _damped_residual(bptr, bcol, bval, has_k, alpha, beta, mass, v, f, dt, Cv, r):
     """Cv = C v and r = (f - C v) dt (the explicit step's right-hand side), all (3n,)."""
     _damping_force(bptr, bcol, bval, has_k, alpha, beta, mass, v, Cv)
-    for d in range(v.shape[0]):
-        r[d] = (f[d] - Cv[d]) * dt
+    _scaled_difference(f, Cv, dt, r)
 
 
 @njit(cache=True)
@@ -119,13 +125,6 @@ def _damping_force_update(bptr, bcol, bval, alpha, beta, mass, v, v_new, rec_nod
         Cv_new[3 * i + 2] += beta * (bval[b, 2, 0] * e0 + bval[b, 2, 1] * e1 + bval[b, 2, 2] * e2)
     for p in range(direct_nodes.shape[0]):
         _damping_row(bptr, bcol, bval, True, alpha, beta, mass, v_new, direct_nodes[p], Cv_new)
-
-
-@njit(cache=True)
-def _scaled_difference(f, Cv, dt, r):
-    """r = (f - Cv) dt, all (3n,) (the second half of :func:`_damped_residual`)."""
-    for d in range(f.shape[0]):
-        r[d] = (f[d] - Cv[d]) * dt
 
 
 @njit(cache=True)
