@@ -6,7 +6,11 @@ Claims, each written before the runs:
   count is not a multiple of the 8 lanes: the lanes repeat the old operations in the old order, except
   the cube root J^{1/3}, which is no longer libm's cbrt (up to 3.1 ulp) but the vectorised iteration of
   materials/_kernels.py (at most 1 ulp, tests/test_material_cbrt.py); they were bitwise equal before
-  that change;
+  that change; the hex8 full and F-bar forces to 1e-12 of the largest force: since round 12 of
+  issue 16 their kernels fuse each product with the sum it enters (one rounding where there were
+  two, elements/_kernels.py CONTRACT), on terms that cancel (the volumetric against the isochoric
+  stress): measured 0.2-1.5e-14 on these meshes, 7.5e-14 on the ICP tongue at a random state, which
+  is the figure this bound was set after (x13);
 - tangents (analytic material tangent, new contraction order) agree with the old complex-step tangents to
   1e-12 relative to the largest entry (measured: <= 1e-15);
 - the threaded hex8 kernels give the same numbers for 1 and 2 threads (bitwise), forces bitwise the serial
@@ -62,7 +66,8 @@ def test_new_kernels_equal_old(name, ct, fm, mat):
     f_old, W_old = legacy_forces(blk, x, s)
     f_new, W_new = blk.internal_forces(x, s)
     assert abs(W_new - W_old) <= 1e-14 * abs(W_old)
-    assert np.abs(f_new - f_old).max() <= 1e-14 * np.abs(f_old).max()
+    fused = ct == "hex8" and fm in ("full", "fbar")  # fused multiply-adds (module docstring)
+    assert np.abs(f_new - f_old).max() <= (1e-12 if fused else 1e-14) * np.abs(f_old).max()
     d_old = legacy_tangent_data(blk, x, s)
     d_new = blk.tangent(x, s).data
     assert np.abs(d_new - d_old).max() <= 1e-12 * np.abs(d_old).max()

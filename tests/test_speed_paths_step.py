@@ -133,7 +133,7 @@ def test_contact_kernels_equal_the_numpy_path(mode, seed):
     state_ref = SimpleNamespace(x=state.x, v=state.v, t=state.t, memory=ref)
     for t in (state.t, state.t + 1e-4):
         state.t = state_ref.t = t
-        n_k = c._augment_kernel(model, state, mode, 0, st, st.k, q)
+        n_k = c._augment_kernel(model, state, CK.MODES[mode], 0, st, st.k, q)
         n_np = c._augment_numpy(model, state_ref, mode, 0, st_ref, st_ref.k, state.x[pair.nodes], q)
         assert n_k == n_np
         for name in ("lam", "vn_prev", "quiet"):

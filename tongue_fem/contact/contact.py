@@ -165,11 +165,17 @@ class Contact(Component):
         return self._stiffness(model, None, i, st) if st.k is None else st.k
 
     # ------------------------------------------------------------ evaluation
-    def _query(self, i, x, st):
+    @staticmethod
+    def _plain(x) -> bool:
+        """Can the query kernels read the positions x as they are (C-contiguous (n, 3) float64)?"""
+        return isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
+
+    def _query(self, i, x, st, plain_x=None):
+        """Pair i's query at x[nodes] (the cached one when x[nodes] is bit for bit where it was
+        made); ``plain_x`` is ``_plain(x)`` when the caller has it (one test for all pairs)."""
         nodes = self.pairs[i].nodes
         kept = st.cache_x is not None and st.cache_x.shape == (len(nodes), 3)
-        plain = (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
-                 and x.shape[0] >= self._rows_needed[i])  # the kernels below read x as it is
+        plain = (self._plain(x) if plain_x is None else plain_x) and x.shape[0] >= self._rows_needed[i]
         if kept:
             # x[nodes] == cache_x (without the copy when x is plain)
             if CK._rows_equal(x, nodes, st.cache_x) if plain else _equal(st.cache_x, x[nodes]):
@@ -225,10 +231,12 @@ class Contact(Component):
         """Add the contact forces [N] of every pair into f (n_nodes, 3)."""
         mem = self.entry(state)
         ks = self._k_all(model, control, mem)
+        x = state.x
+        plain_x = self._plain(x)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
             k = ks[i]
-            xs, q = self._query(i, state.x, st)
+            xs, q = self._query(i, x, st, plain_x)
             if pair.friction <= 0:  # the kernel of the lines below
                 CK._normal_forces(q.gap, q.normal, q.status, st.lam, k, pair.nodes, f)
                 continue
@@ -297,26 +305,31 @@ class Contact(Component):
             raise ValueError(f"mode must be 'always', 'pressing', 'quasi_static' or 'off', got {mode!r}")
         total = 0
         mem = self.entry(state)
+        x = state.x
+        plain_x = self._plain(x)
+        code = CK.MODES[mode]
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
             k = self._k(model, i, st)
-            xs, q = self._query(i, state.x, st)
+            xs, q = self._query(i, x, st, plain_x)
             if pair.friction <= 0:
-                total += self._augment_kernel(model, state, mode, i, st, k, q)
+                total += self._augment_kernel(model, state, code, i, st, k, q)
             else:
                 total += self._augment_numpy(model, state, mode, i, st, k, xs, q)
         return total
 
-    def _augment_kernel(self, model, state, mode, i, st, k, q) -> int:
-        """A frictionless pair's update by the kernel (the same numbers as ``_augment_numpy``)."""
+    def _augment_kernel(self, model, state, code, i, st, k, q) -> int:
+        """A frictionless pair's update by the kernel (the same numbers as ``_augment_numpy``);
+        code = ``CK.MODES[mode]``."""
         pair = self.pairs[i]
-        n = pair.n_nodes
-        if getattr(st, "_scratch", None) is None or len(st._scratch) != 2 or len(st._scratch[0]) != n:
-            st._scratch = (np.empty(n), np.empty(n))
-        p, buf = st._scratch
+        n = len(pair.nodes)
+        sc = getattr(st, "_scratch", None)
+        if sc is None or len(sc) != 2 or len(sc[0]) != n:
+            sc = st._scratch = (np.empty(n), np.empty(n))
+        p, buf = sc
         v = state.v
         has_v = v is not None
-        cnt = CK._augment(CK.MODES[mode], q.gap, q.normal, q.status, st.lam, k, pair.nodes, model.mass,
+        cnt = CK._augment(code, q.gap, q.normal, q.status, st.lam, k, pair.nodes, model.mass,
                           v if has_v else np.zeros((1, 3)), has_v, float(state.t),
                           float(st.t_prev) if st.t_prev is not None else 0.0, st.t_prev is not None, pair.ftoln,
                           self.gate, self.al_relaxation, st.vn_prev, st.quiet, p, buf, st.stats)
@@ -407,10 +420,12 @@ class Contact(Component):
         """
         mem = self.entry(state)
         ks = self._k_all(model, control, mem)
+        x = state.x
+        plain_x = self._plain(x)
         for i, pair in enumerate(self.pairs):
             st = mem.pairs[i]
             k = ks[i]
-            xs, q = self._query(i, state.x, st)
+            xs, q = self._query(i, x, st, plain_x)
             g, p, on = self._normal(q, k, st)
             idx = np.flatnonzero(on)
             if not len(idx):

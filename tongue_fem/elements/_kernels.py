@@ -11,7 +11,9 @@ hex8, or 8 consecutive one-point elements (tet4, reduced hex8). Every lane repea
 one-point code of the pre-issue-16 kernels in the same order (sums over nodes and Gauss points in index
 order, the node scatter in element order), so forces and energies are those of
 tests/legacy_kernels.py but for the cube root J^(1/3) (materials/_kernels.py: no longer libm's; within
-1 ulp, the forces within 8e-16 relative; bitwise before that change).
+1 ulp, the forces within 8e-16 relative; bitwise before that change) and, in the hex8 kernels, for
+the fused multiply-adds (CONTRACT below, round 12 of issue 16: the forces within ~1e-13 of the
+largest).
 
 Parallel variants (suffix _par, numba parallel=True): the element loop runs over threads and writes
 each element's nodal forces and energy into per-element buffers fe (ne, k, 3), We (ne,); the scatter into
@@ -25,6 +27,13 @@ from numba import njit, prange
 
 from ..materials._kernels import (N_SCRATCH, NL, O_C, O_F, O_J, O_P, O_W, _cbrt_lanes, _cof_lanes,
                                   _pk1_lanes)
+
+# The hex8 force kernels let LLVM fuse a product and the sum it enters into one fused multiply-add
+# (fastmath "contract" alone: no reassociation, no approximate functions, NaN and inf kept): one
+# rounding where there were two. ICP tongue F-bar forces 0.48 -> 0.37 us an element (one core, the
+# same process, interleaved); the forces move by up to ~1e-13 of the largest (their terms cancel:
+# the volumetric and the isochoric stress), the energy by ~1e-15. Nothing else in them changes.
+CONTRACT = {"contract"}
 
 O_TF = N_SCRATCH  # (3, NL): sum_q P_q dN_aq w_q, lane = node a
 O_TG = N_SCRATCH + 24  # (3, NL): sum_q cof(F_q) dN_aq w_q (F-bar dv/dx)
@@ -220,7 +229,7 @@ def _hex8_element(x, conn, e, dNt, dNw, w0, V0, prm, s, fbar, S, X, fe):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=CONTRACT)
 def _forces_hex8(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar):
     """hex8 full (fbar False) or F-bar forces, f -= dW/dx; returns W (see _hex8_element)."""
     S = np.empty(N_SCR)
@@ -243,7 +252,7 @@ def _forces_hex8(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar):
     return Wt
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True, fastmath=CONTRACT)
 def _forces_hex8_par(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar, fe, We):
     """_forces_hex8 with the element loop over threads; fe (ne, 8, 3), We (ne, nq) buffers."""
     ne = conn.shape[0]
