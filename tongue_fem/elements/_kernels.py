@@ -30,9 +30,11 @@ from ..materials._kernels import (N_SCRATCH, NL, O_C, O_F, O_J, O_P, O_W, _cbrt_
 
 # The hex8 force kernels let LLVM fuse a product and the sum it enters into one fused multiply-add
 # (fastmath "contract" alone: no reassociation, no approximate functions, NaN and inf kept): one
-# rounding where there were two. ICP tongue F-bar forces 0.48 -> 0.37 us an element (one core, the
-# same process, interleaved); the forces move by up to ~1e-13 of the largest (their terms cancel:
-# the volumetric and the isochoric stress), the energy by ~1e-15. Nothing else in them changes.
+# rounding where there were two. ICP tongue F-bar forces per element (one core, the two kernels
+# alternating in one process): 0.41 -> 0.39 us in quiet spells, 0.48 -> 0.37 us in a loaded one; the
+# forces move by up to ~1e-13 of the largest (their terms cancel: the volumetric and the isochoric
+# stress), the energy by ~1e-15. Nothing else in them changes. The tangent, the solves and the
+# factorisation gained too little from it to change their bits (docs/ARCHITECTURE.md).
 CONTRACT = {"contract"}
 
 O_TF = N_SCRATCH  # (3, NL): sum_q P_q dN_aq w_q, lane = node a
