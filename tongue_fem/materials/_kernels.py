@@ -32,7 +32,9 @@ _coeffs_lanes. Each stage is a loop over the lanes with a straight-line body, wh
 (error_model="numpy": a division does not test for a zero divisor, so J = 0 gives inf, not
 ZeroDivisionError); every lane does exactly the operations, in the same order, of the one-point code it
 replaced, so the results are those of the pre-issue-16 kernels (tests/test_kernels_unchanged.py): bitwise
-but for the cube root of _cbrt_lanes (not libm's since round 4 of issue 16: <= 1 ulp, forces within 8e-16).
+but for the cube root of _cbrt_lanes (not libm's since round 4 of issue 16: <= 1 ulp, forces within 8e-16)
+and, inside the hex8 force kernels, which are compiled with fused multiply-adds (elements/_kernels.py
+CONTRACT, round 12), for their single roundings.
 """
 from __future__ import annotations
 
