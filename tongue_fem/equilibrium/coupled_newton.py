@@ -1,7 +1,8 @@
 """Newton-Raphson on the steady-state residual with the exact (coupled) Jacobian.
 
-Every direction is an exact Newton direction: the Jacobian at the iterate is assembled (sparse part
-and the rank-one activation terms) and either factorised there (a sparse Cholesky of the sparse
+Every direction is a Newton direction with the Jacobian at the iterate assembled (sparse part and
+the rank-one activation terms; the element tangents those of the last direction where no node has
+moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised there (a sparse Cholesky of the sparse
 part's symmetric part, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
 a nearby state is kept (``reuse``), preconditioned with it; either way solved by GMRES
 (:mod:`.krylov`) to a relative accuracy that follows the residual (1e-2 |R|/scale, within [1e-11,
@@ -56,6 +57,12 @@ class EquilibriumSettings:
     max_jumps : full Newton steps a solve may take although |R| does not decrease (the force law
         jumps where a contact node leaves an open target's footprint: no step decreases |R| across
         it); jump_length [m] bounds such a step
+    tangent_reuse_strain : a direction takes the element tangents of the solve's last direction
+        when no node has moved by more than this x the shortest element since and the element
+        scales are the same (0: never). 1e-4 changes the tangents by ~1e-4 relative, below the
+        forcing term where it applies: a contact round's first iteration (the last solve ended
+        ~1e-8-1e-7 m away) and a solve's last (the built-in fig3_supine: 34 of 130 element
+        tangents, the same iterations, the answer within 3e-14 of the sag)
     """
 
     tolerance: float = 1e-9
@@ -71,6 +78,7 @@ class EquilibriumSettings:
     contact_band: float = 1.0
     max_jumps: int = 3
     jump_length: float = 1e-3
+    tangent_reuse_strain: float = 1e-4
 
 
 @dataclass
@@ -116,7 +124,8 @@ def exact_direction(problem, state, ev, settings: EquilibriumSettings, lin: Line
     columns of the exact solve; the exact solve where that GMRES does not converge. Returns
     (solution, the Linearisation now kept, whether it was factorised here).
     """
-    Kq, U, W = problem.jacobian_parts(state, ev, settings.coupled)
+    reuse = 0.0 if transpose or rhs is not None else settings.tangent_reuse_strain  # never an adjoint's
+    Kq, U, W = problem.jacobian_parts(state, ev, settings.coupled, reuse)
     b = -ev.R if rhs is None else np.asarray(rhs, float)
     if transpose:
         KqT = Kq.T.tocsr()

@@ -96,6 +96,9 @@ class EquilibriumProblem:
         muscles' law at steady state
     """
 
+    _tangents = None  # (the defaults of a problem pickled before tangent reuse)
+    shortest_element = 0.0
+
     def __init__(self, model):
         self.model = model
         self.dofs = DofMap(model)
@@ -111,6 +114,16 @@ class EquilibriumProblem:
         X = model.X
         self.length = float(np.max(X.max(0) - X.min(0))) if len(X) else 1.0
         self._matrix = _kept_matrix(model, self.dofs, self.fibers)
+        # the element tangents' shortest length [m] (the scale of tangent reuse) and the solve's
+        # last element tangents (:meth:`stiffness`; emptied by :meth:`begin_solve`)
+        lengths = [np.asarray(b.char_length, float) for b in model.blocks if b.n_elements]
+        self.shortest_element = float(min(h.min() for h in lengths)) if lengths else 0.0
+        self._tangents = None
+
+    def begin_solve(self) -> None:
+        """Forget the element tangents kept by :meth:`stiffness` (a solve starts with none, so its
+        numbers do not depend on what the problem solved before)."""
+        self._tangents = None
 
     # ------------------------------------------------------------ commands
     def rest_commands(self) -> np.ndarray:
@@ -174,20 +187,39 @@ class EquilibriumProblem:
         add_curvature_tangent(model, state, ev.control, rows, cols, vals)
         return rows, cols, vals
 
-    def stiffness(self, state, ev: SteadyEvaluation):
+    def stiffness(self, state, ev: SteadyEvaluation, reuse_strain: float = 0.0):
         """The sparse part K_q (n_gen, n_gen) CSC of the Jacobian at ``state`` (module docstring),
         assembled on a kept pattern (:class:`~tongue_fem.integrators.newton_matrix.NewtonMatrix`:
         the values of :meth:`stiffness_by_sums` up to the summation order's round-off), its zeros
         kept: the entries of every fiber pair are reserved, so every Jacobian of the model has one
         pattern and its factorisations share one analysis (on the ICP tongue five patterns per
-        Figure 5 solve before, as fibers and contact nodes switch on, at ~18 ms an analysis)."""
+        Figure 5 solve before, as fibers and contact nodes switch on, at ~18 ms an analysis).
+
+        reuse_strain > 0 (Newton's directions, never an adjoint): the element tangents are those
+        made at the solve's last such call when the element scales are the same bit for bit and
+        no node has moved by more than reuse_strain x the shortest element since (a strain change
+        of at most reuse_strain: the tangents change by about as much relative, inside Newton's
+        forcing term; the springs, fibers and contact are made at ``state`` as always).
+        """
         model = self.model
         rows, cols, vals = self._triplets(state, ev)
         cat = (lambda z, t: np.concatenate(z).astype(t, copy=False) if z else np.zeros(0, t))  # noqa: E731
-        blocks = [b.tangent(state.x, ev.control.element_scale[b.offset:b.offset + b.n_elements]) for b in model.blocks]
+        blocks = self._element_tangents(state.x, ev.control.element_scale, reuse_strain)
         a = self._matrix.nodal_values(blocks, cat(rows, np.int64), cat(cols, np.int64), cat(vals, np.float64),
                                       0.0, 0.0, 1.0)
         return self._matrix.restrict(a, state, -ev.f, keep_zeros=True)
+
+    def _element_tangents(self, x, scale, reuse_strain: float) -> list:
+        """The element blocks' tangents at x for the element scales ``scale`` (n_cells,), or the
+        kept ones (:meth:`stiffness`)."""
+        kept = self._tangents
+        if (reuse_strain > 0 and kept is not None and kept[1].shape == scale.shape and np.array_equal(kept[1], scale)
+                and kept[0].shape == x.shape and float(np.max(np.abs(x - kept[0]))) <= reuse_strain * self.shortest_element):
+            return kept[2]
+        blocks = [b.tangent(x, scale[b.offset:b.offset + b.n_elements]) for b in self.model.blocks]
+        if reuse_strain > 0:
+            self._tangents = (np.array(x, dtype=float), np.array(scale, dtype=float), blocks)
+        return blocks
 
     def stiffness_by_sums(self, state, ev: SteadyEvaluation):
         """K_q by SciPy's sparse sums and the triple product T^T K T (the reference of :meth:`stiffness`)."""
@@ -227,10 +259,11 @@ class EquilibriumProblem:
             Wm[:, j] = slope[m] * d.project(grads[j], state)
         return U, Wm
 
-    def jacobian_parts(self, state, ev: SteadyEvaluation, coupled: bool = True):
+    def jacobian_parts(self, state, ev: SteadyEvaluation, coupled: bool = True, reuse_strain: float = 0.0):
         """(K_q (n_gen, n_gen) CSC, U, W (n_gen, k)): the exact Jacobian K_q + U W^T at ``state``;
-        with ``coupled`` False the rank-one terms are left out (k = 0: the fixed-point fallback)."""
-        Kq = self.stiffness(state, ev)
+        with ``coupled`` False the rank-one terms are left out (k = 0: the fixed-point fallback);
+        reuse_strain > 0: the element tangents may be the solve's last ones (:meth:`stiffness`)."""
+        Kq = self.stiffness(state, ev, reuse_strain)
         if coupled:
             U, Wm = self.coupling(state, ev)
         else:

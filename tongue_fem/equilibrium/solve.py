@@ -175,6 +175,7 @@ def solve_equilibrium(model, state: State | None = None, commands=None, *, time:
     wall0 = _time.perf_counter()
     settings = settings or EquilibriumSettings()
     problem = problem or EquilibriumProblem(model)
+    problem.begin_solve()
     t = np.inf if time is None else float(time)
     target = resolve_commands(problem, commands, t)
     s = (state if state is not None else model.initial_state()).copy()
