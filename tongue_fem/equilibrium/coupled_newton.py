@@ -2,7 +2,8 @@
 
 Every direction is a Newton direction with the Jacobian at the iterate assembled (sparse part and
 the rank-one activation terms; the element tangents those of the last direction where no node has
-moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised there (a sparse Cholesky of the sparse
+moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised
+there (a sparse Cholesky of the sparse
 part's symmetric part, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
 a nearby state is kept (``reuse``), preconditioned with it; either way solved by GMRES
 (:mod:`.krylov`) to a relative accuracy that follows the residual (1e-2 |R|/scale, within [1e-11,
@@ -61,8 +62,8 @@ class EquilibriumSettings:
         when no node has moved by more than this x the shortest element since and the element
         scales are the same (0: never). 1e-4 changes the tangents by ~1e-4 relative, below the
         forcing term where it applies: a contact round's first iteration (the last solve ended
-        ~1e-8-1e-7 m away) and a solve's last (the built-in fig3_supine: 34 of 130 element
-        tangents, the same iterations, the answer within 3e-14 of the sag)
+        ~1e-8-1e-7 m away) and a solve's last (the built-in fig3_supine: 129 -> 96 element
+        tangents, the same iterations, the answer within 2e-14 of the sag)
     """
 
     tolerance: float = 1e-9
