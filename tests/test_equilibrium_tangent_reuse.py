@@ -2,8 +2,8 @@
 
 Claims, written before the runs:
 - the kept tangents are taken only while the element scales are the same bit for bit and no node
-  has moved by more than ``reuse_strain`` x the shortest element; a solve starts with none; a
-  call without reuse (adjoints, ``linearise``) neither takes nor keeps them;
+  coordinate has moved by more than ``reuse_strain`` x the shortest element; a solve starts with
+  none; a call without reuse (adjoints, ``linearise``) neither takes nor keeps them;
 - on the built-in tongue's supine Figure 3 scene (28 contact rounds) the solve with reuse makes
   fewer element tangents than the one without, with the same Newton iterations, and its answer
   is the other's within 1e-9 of the sag (target 4 of issue 16; measured: 1.6e-14).

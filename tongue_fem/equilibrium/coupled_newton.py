@@ -1,8 +1,8 @@
 """Newton-Raphson on the steady-state residual with the exact (coupled) Jacobian.
 
 Every direction is a Newton direction with the Jacobian at the iterate assembled (sparse part and
-the rank-one activation terms; the element tangents those of the last direction where no node has
-moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised
+the rank-one activation terms; the element tangents those of the last direction where no node
+coordinate has moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised
 there (a sparse Cholesky of the sparse
 part's symmetric part, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
 a nearby state is kept (``reuse``), preconditioned with it; either way solved by GMRES
@@ -59,7 +59,7 @@ class EquilibriumSettings:
         jumps where a contact node leaves an open target's footprint: no step decreases |R| across
         it); jump_length [m] bounds such a step
     tangent_reuse_strain : a direction takes the element tangents of the solve's last direction
-        when no node has moved by more than this x the shortest element since and the element
+        when no node coordinate has moved by more than this x the shortest element since and the element
         scales are the same (0: never). 1e-4 changes the tangents by ~1e-4 relative, below the
         forcing term where it applies: a contact round's first iteration (the last solve ended
         ~1e-8-1e-7 m away) and a solve's last (the built-in fig3_supine: 129 -> 96 element

@@ -197,9 +197,10 @@ class EquilibriumProblem:
 
         reuse_strain > 0 (Newton's directions, never an adjoint): the element tangents are those
         made at the solve's last such call when the element scales are the same bit for bit and
-        no node has moved by more than reuse_strain x the shortest element since (a strain change
-        of at most reuse_strain: the tangents change by about as much relative, inside Newton's
-        forcing term; the springs, fibers and contact are made at ``state`` as always).
+        no node coordinate has moved by more than reuse_strain x the shortest element since (the
+        largest component, as Newton's increments are measured: a strain change of about
+        reuse_strain, so the tangents change by about as much relative, inside Newton's forcing
+        term; the springs, fibers and contact are made at ``state`` as always).
         """
         model = self.model
         rows, cols, vals = self._triplets(state, ev)
