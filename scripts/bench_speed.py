@@ -19,7 +19,10 @@ process is timed from outside. ``--vs DIR`` runs the same children on another ch
 package (e.g. ``git archive <commit> | tar -x -C DIR``) interleaved with this one (A B A B ...), and
 the table gives the minimum over ``--repeats`` and the median beside it (JSON: every repeat). Threads: 1 = NUMBA_NUM_THREADS=1 and
 OMP/OPENBLAS/MKL_NUM_THREADS=1; 2 = two of each and TONGUE_FEM_PARALLEL=1 (threaded element loops).
-``--solvers`` compares the sparse solvers on the damping operator and the Newton matrix.
+``--solvers`` compares the sparse solvers on the damping operator and the Newton matrix. The
+``paper_gershgorin`` phase (not among the defaults) is the paper loop with ``time.stable_step =
+"gershgorin"``, an opt-in bound that changes the numbers (a ``--vs`` checkout without the key gives
+no figure for it).
 
     python scripts/bench_speed.py [--vs DIR] [--repeats 3] [--threads 1 2] [--solvers]
 
@@ -52,6 +55,11 @@ def tree_scene() -> Path:
 TARGETS = {"preview_loop_s_per_s": 0.5, "preview_process_s": 2.5, "paper_loop_s_per_s": 10.0, "static_s": 1.0}
 
 
+#: the ``paper_gershgorin`` phase's override: the elements' Gershgorin stable-step bound (opt-in;
+#: other numbers than the default element bound's, scripts/bench_stable_step_bound.py --gershgorin)
+GERSHGORIN = 'time.stable_step="gershgorin"'
+
+
 def icp_dir() -> str:
     env = os.environ.get("TONGUE_FEM_ICP_DIR")
     return str(Path(env) if env else ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry")
@@ -75,12 +83,14 @@ def _wrap(obj, name, key, acc):
     setattr(obj, name, timed)
 
 
-def child_loop(quality: str, duration: float) -> dict:
+def child_loop(quality: str, duration: float, extra=()) -> dict:
+    """One timed loop of the scene at ``quality`` with the scene overrides ``extra`` (e.g. the
+    Gershgorin stable step of the ``paper_gershgorin`` phase)."""
     from tongue_fem.build import build_model
     from tongue_fem.simulation import Simulation
 
     t0 = time.perf_counter()
-    b = build_model(tree_scene(), overrides(quality))
+    b = build_model(tree_scene(), overrides(quality) + list(extra))
     build = time.perf_counter() - t0
     m, integ = b.model, b.integrator
     Simulation(m, integ, b.settings, duration=0.02 if quality == "preview" else 5e-4).run()  # numba warm-up
@@ -284,6 +294,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.child:
         res = {"preview": lambda: child_loop("preview", 1.0), "paper": lambda: child_loop("paper", a.paper_duration),
+               "paper_gershgorin": lambda: child_loop("paper", a.paper_duration, [GERSHGORIN]),
                "process": child_process, "static": static_seconds}[a.child]()
         print(json.dumps(res, default=float))
         return 0
@@ -301,11 +312,15 @@ def main(argv=None) -> int:
                     print(f"[{rep + 1}/{a.repeats}] {phase:8s} {threads} thr {label:6s} "
                           f"{json.dumps({k: v for k, v in r.items() if not isinstance(v, dict)}, default=float)[:160]}",
                           flush=True)
-    key = {"preview": "loop_s_per_s", "paper": "loop_s_per_s", "process": "process_s", "static": "static_s"}
-    cpu_key = {"preview": "loop_cpu_s_per_s", "paper": "loop_cpu_s_per_s", "process": "process_cpu_s", "static": "static_cpu_s"}
+    key = {"preview": "loop_s_per_s", "paper": "loop_s_per_s", "paper_gershgorin": "loop_s_per_s", "process": "process_s",
+           "static": "static_s"}
+    cpu_key = {"preview": "loop_cpu_s_per_s", "paper": "loop_cpu_s_per_s", "paper_gershgorin": "loop_cpu_s_per_s",
+               "process": "process_cpu_s", "static": "static_cpu_s"}
     target = {"preview": TARGETS["preview_loop_s_per_s"], "paper": TARGETS["paper_loop_s_per_s"],
-              "process": TARGETS["preview_process_s"], "static": TARGETS["static_s"]}
+              "paper_gershgorin": TARGETS["paper_loop_s_per_s"], "process": TARGETS["preview_process_s"],
+              "static": TARGETS["static_s"]}
     what = {"preview": "preview step loop [s per simulated s]", "paper": "paper step loop [s per simulated s]",
+            "paper_gershgorin": "paper loop, stable_step = gershgorin [s/s]",
             "process": "tongue-sim run, preview 1 s [s wall]", "static": "static equilibrium [s]"}
     figures = []  # (phase, key, CPU key, what): the static phase gives its second solve a row too
     for phase in a.phases:

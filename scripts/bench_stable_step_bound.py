@@ -17,8 +17,12 @@ tighter bound could take. ``--dt-study`` adds what the step costs in accuracy: t
 preset's safety 0.9 and at 0.45 (half the step), with its contact, with its contact's augmented-
 Lagrangian multipliers never updated (``al_update = "off"``: a pure penalty) and without its contact
 pairs, and the largest nodal distance between the two final states of each. Writes scripts/results/bench_stable_step_bound.json (``--out``).
+``--gershgorin`` instead measures the opt-in ``time.stable_step = "gershgorin"`` bound
+(tongue_fem.gershgorin): its steps and final state against the default's and a half-step
+reference (:func:`gershgorin_study`), into scripts/results/bench_stable_step_gershgorin.json.
 
     python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
+    python scripts/bench_stable_step_bound.py --gershgorin [--icp DIR] [--duration 1.0]
 """
 from __future__ import annotations
 
@@ -57,8 +61,13 @@ def study(source: str, duration: float) -> dict:
     ctrl0 = m.passive_control()
     w_el, _ = element_frequency(m, ctrl0, ss.factor)
     w_true = highest_frequency(m, m.element_tangent(m.X, ctrl0))
+    from tongue_fem.gershgorin import GershgorinBound
+
+    gb = GershgorinBound(m)  # the opt-in bound's value beside (the run keeps the scene's own bound)
+    w_g = gb.frequency(ctrl0)[0]
     out = {"source": source.split(":")[0], "n_nodes": m.n_nodes, "n_cells": m.n_cells, "factor": ss.factor,
-           "reference": {"element_bound_rad_s": w_el, "assembled_rad_s": w_true, "ratio": w_el / w_true},
+           "reference": {"element_bound_rad_s": w_el, "assembled_rad_s": w_true, "ratio": w_el / w_true,
+                         "gershgorin_bound_rad_s": w_g},
            "during_run": []}
     print(f"{out['source']}: {m.n_nodes} nodes; reference state: element bound {w_el:.0f} rad/s, assembled "
           f"{w_true:.0f} rad/s (ratio {w_el / w_true:.2f}, calibration factor {ss.factor:.3f})")
@@ -79,6 +88,7 @@ def study(source: str, duration: float) -> dict:
             row = {"t_s": st.t, "dt_s": s.dt, "bound_rad_s": w_used, "bound_set_by": src if src != "element" else f"element {idx}",
                    "max_activation_scale": float(c.element_scale.max()), "true_elements_rad_s": w_el_t,
                    "true_tangent_rad_s": w_all_t, "components_rad_s": comps,
+                   "gershgorin_bound_rad_s": gb.frequency(c)[0],
                    "dt_from_true_elements_and_component_bounds_s": b.settings.safety * 2.0 / w_tight}
             out["during_run"].append(row)
             print(f"  t {st.t:5.3f} s: dt {s.dt * 1e6:6.1f} us from {w_used:6.0f} rad/s ({row['bound_set_by']}); "
@@ -128,17 +138,74 @@ def dt_study(source: str, duration: float) -> dict:
     return out
 
 
+def gershgorin_study(source: str, duration: float) -> dict:
+    """The speed / accuracy trade of ``time.stable_step = "gershgorin"``: the scene with the default
+    element bound and with the Gershgorin bound (both at the preset's safety 0.9), against a
+    reference at half the default's step (the element bound at safety 0.45); steps, loop seconds
+    (one process, the runs one after another; the speed verdict is bench_speed.py's
+    ``paper_gershgorin`` phase) and the largest nodal distance of each final state from the
+    reference's. Thresholds, written before the runs: the Gershgorin run's distance within 3x
+    the default's, and at most 1 % of the largest displacement."""
+    import time
+
+    from tongue_fem.build import build_model
+    from tongue_fem.simulation import Simulation
+
+    runs = {}
+    for label, extra in (("element, safety 0.9 (default)", ['time.stable_step="element"', "time.safety=0.9"]),
+                         ("gershgorin, safety 0.9", ['time.stable_step="gershgorin"', "time.safety=0.9"]),
+                         ("reference: element, safety 0.45", ['time.stable_step="element"', "time.safety=0.45"])):
+        b = build_model(SCENE, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"'] + extra)
+        Simulation(b.model, b.integrator, b.settings, duration=5e-4).run()  # kernels loaded
+        sim = Simulation(b.model, b.integrator, b.settings, duration=duration)
+        t0 = time.perf_counter()
+        sim.run()
+        runs[label] = {"x": sim.state.x.copy(), "steps": sim.steps_taken, "loop_s": time.perf_counter() - t0,
+                       "dt_last_s": sim.dt, "dt_min_s": sim.dt_min, "max_displacement_m": sim.max_displacement,
+                       "set_by_at_end": sim.dt_source}
+    ref = runs["reference: element, safety 0.45"]
+    out = {"duration_s": duration, "runs": {}}
+    for label, r in runs.items():
+        d = float(np.max(np.linalg.norm(r["x"] - ref["x"], axis=1)))
+        out["runs"][label] = {k: v for k, v in r.items() if k != "x"} | {"final_state_max_nodal_distance_from_reference_m": d,
+                                                                      "loop_s_per_simulated_s": r["loop_s"] / duration}
+        print(f"{label:34s} {r['steps']:6d} steps, loop {r['loop_s'] / duration:6.2f} s per s, dt {r['dt_last_s'] * 1e6:6.1f} us "
+              f"(end: {r['set_by_at_end']}), final state {d * 1e3:.5f} mm from the reference")
+    e = out["runs"]["element, safety 0.9 (default)"]["final_state_max_nodal_distance_from_reference_m"]
+    g = out["runs"]["gershgorin, safety 0.9"]["final_state_max_nodal_distance_from_reference_m"]
+    out["verdict"] = {"gershgorin_within_3x_the_default_distance": bool(g <= 3 * e),
+                      "gershgorin_within_1_percent_of_the_largest_displacement": bool(g <= 0.01 * ref["max_displacement_m"]),
+                      "steps_ratio_default_over_gershgorin": runs["element, safety 0.9 (default)"]["steps"]
+                      / runs["gershgorin, safety 0.9"]["steps"]}
+    print("verdict:", out["verdict"])
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds of the Figure 5 paper scene (0: reference only)")
     ap.add_argument("--builtin", action="store_true", help="also the built-in tongue")
     ap.add_argument("--dt-study", action="store_true", help="also the final states at half the step, with and without contact")
-    ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_stable_step_bound.json"))
+    ap.add_argument("--gershgorin", action="store_true", help="only the speed / accuracy trade of time.stable_step = "
+                    "\"gershgorin\" (writes bench_stable_step_gershgorin.json unless --out)")
+    ap.add_argument("--out", default=None)
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     sources = ([f"icp:{icp}"] if (icp / "tongue.elem").is_file() else []) + (["builtin:tongue"] if a.builtin or not
                                                                                (icp / "tongue.elem").is_file() else [])
+    if a.gershgorin:
+        if not (sources and sources[0].startswith("icp:")):
+            print("the Gershgorin study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
+            return 1
+        res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper",
+               "gershgorin_study_icp": gershgorin_study(sources[0], a.duration if a.duration > 0 else 1.0)}
+        out = Path(a.out or ROOT / "scripts" / "results" / "bench_stable_step_gershgorin.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(res, indent=1) + "\n")
+        print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
+        return 0
+    a.out = a.out or str(ROOT / "scripts" / "results" / "bench_stable_step_bound.json")
     res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper", "studies": [study(s, a.duration) for s in sources]}
     if a.dt_study and sources and sources[0].startswith("icp:"):
         res["dt_study_icp"] = dt_study(sources[0], a.duration if a.duration > 0 else 1.0)

@@ -75,6 +75,11 @@ SECTIONS: dict = {
         Key("dt", "dt", "auto", "s", "\"auto\" (safety x stable limit, re-estimated) or a step in s"),
         Key("safety", "float", 0.9, "", "fraction of the stable step used by dt = \"auto\"", gt=0.0, max=1.0),
         Key("allow_unstable", "bool", False, doc="accept a dt above the stability limit"),
+        Key("stable_step", "str", "element", doc="central difference: the elements' part of the stable-step bound: "
+            "element (each cell's calibrated 2 c_d / L, DESIGN.md) | gershgorin (the lumped-mass system's "
+            "Gershgorin row sums, strict at the reference geometry: 1.96x below the element bound on the ICP "
+            "tongue, so fewer steps; other numbers than element's; not with the tet4 anp formulation)",
+            choices=("element", "gershgorin")),
         Key("quality", "str", None, doc="preset: preview | paper | converged (see README)", choices=("preview", "paper", "converged")),
         Key("check_every", "int", 10, "", "steps between J <= 0 / energy-growth checks (non-finite values: every step)", min=1),
         Key("reestimate_every", "int", 50, "", "steps between stable-step re-estimates (0: never)", min=0),

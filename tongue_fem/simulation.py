@@ -167,10 +167,14 @@ class Simulation:
         """The loop's :data:`LOOP_COUNTERS` (references: pickle or copy them to keep them)."""
         return {k: getattr(self, k) for k in self.LOOP_COUNTERS}
 
-    def _source_text(self) -> str:
-        if self.dt_source == "element":
-            return f"element {self.dt_index}"
-        return f"component {self.dt_source!r}"
+    def _source_text(self, src: str | None = None, idx: int | None = None) -> str:
+        """What sets the stable step (the loop's, or ``src`` and ``idx`` as the bound gave them)."""
+        src, idx = (self.dt_source, self.dt_index) if src is None else (src, idx)
+        if src == "element":
+            return f"element {idx}"
+        if src == "gershgorin":
+            return f"the elements' Gershgorin bound at node {idx}"
+        return f"component {src!r}"
 
     # -------------------------------------------------------------- energies
     def step_energies(self) -> dict:
@@ -304,7 +308,7 @@ class Simulation:
             st = self.state
             raise SimulationError(
                 f"at step {st.step}, t = {st.t:.6g} s the stable step became {lim:.3g} s (set by "
-                f"{src if src != 'element' else f'element {idx}'}): the model's stiffness diverged",
+                f"{self._source_text(src, idx)}): the model's stiffness diverged",
                 status="unstable", step=st.step, time=st.t, element=idx if src == "element" else None)
         self.dt_limit, self.dt_source, self.dt_index = lim, src, idx
         if self.auto_dt:

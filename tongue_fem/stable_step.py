@@ -4,6 +4,8 @@
   it: per cell 2 c_d / L with the activation-scaled stiffness (c_d the dilatational wave speed,
   L the cell's smallest height), times the calibration factor, and every force component's own
   bound (springs, penalties, fibers) added in quadrature on top;
+* :func:`gershgorin_max_frequency` -- the same with the elements' part from their Gershgorin bound
+  (:mod:`tongue_fem.gershgorin`; ``[time] stable_step = "gershgorin"``);
 * :func:`frequency_factor` -- calibrates the element bound once per model against the largest
   eigenvalue of M^-1/2 K0 M^-1/2 (Lanczos);
 * :func:`explicit_damped_limit` -- the central-difference limit with explicitly treated Rayleigh
@@ -53,6 +55,22 @@ def max_frequency(model, control, factor: float = 1.0, state=None) -> tuple[floa
             tot = float(np.sqrt(best ** 2 + om ** 2))
             if om > best:
                 src = c.name
+            best = tot
+    return best, src, idx
+
+
+def gershgorin_max_frequency(model, control, bound, state=None) -> tuple[float, str, int]:
+    """:func:`max_frequency` with the elements' part from ``bound`` (a
+    :class:`~tongue_fem.gershgorin.GershgorinBound`): source ``"gershgorin"`` with the node that sets
+    it as index, or the component whose own bound is the larger, as there."""
+    best, node = bound.frequency(control)
+    src, idx = ("gershgorin", node) if node >= 0 else ("none", -1)
+    for c in model.components:
+        om = float(c.max_frequency(model, control, state))
+        if om > 0:  # in parallel with the elements: in quadrature (max_frequency)
+            tot = float(np.sqrt(best ** 2 + om ** 2))
+            if om > best:
+                src, idx = c.name, -1
             best = tot
     return best, src, idx
 
@@ -134,7 +152,12 @@ class StableStep:
     (``treatment = "implicit"``: the undamped limit holds), the damped limit with ``"explicit"``.
 
     factor : the element-bound calibration (:func:`frequency_factor`); alpha [1/s], beta [s]: the
-    Rayleigh constants.
+    Rayleigh constants. gershgorin : None (the default: the elements' part is the calibrated
+    element bound, DESIGN.md) or a :class:`~tongue_fem.gershgorin.GershgorinBound` of the model
+    (``[time] stable_step = "gershgorin"``): the elements' part is then its bound, strict at the
+    reference geometry and 1.96x below the element bound on the ICP tongue; source
+    ``"gershgorin"``, index the node that sets it. The components' bounds are added in
+    quadrature in both (:func:`max_frequency`).
     """
 
     model: object
@@ -142,10 +165,19 @@ class StableStep:
     treatment: str = "implicit"
     alpha: float = 0.0
     beta: float = 0.0
+    gershgorin: object = None
+
+    @property
+    def bound(self) -> str:
+        """The elements' bound in use: ``"element"`` or ``"gershgorin"``."""
+        return "element" if self.gershgorin is None else "gershgorin"
 
     def limit(self, control, state=None) -> tuple[float, str, int]:
         """(dt_max [s], source, index) for ``control`` at ``state`` (None: the start of a run)."""
-        om, src, idx = max_frequency(self.model, control, self.factor, state)
+        if self.gershgorin is None:
+            om, src, idx = max_frequency(self.model, control, self.factor, state)
+        else:
+            om, src, idx = gershgorin_max_frequency(self.model, control, self.gershgorin, state)
         if om <= 0:
             return np.inf, src, idx
         if self.treatment == "implicit":

@@ -26,7 +26,12 @@ def make_integrator(cfg, model):
             K0 = (K_el + model.component_tangent(st0, ctrl)).tocsr()
     damping = Damping(model.mass, d.alpha, d.beta, K0)
     if explicit:
-        stable = StableStep(model, frequency_factor(model, K_el), d.treatment, d.alpha, d.beta)
+        bound = None
+        if cfg["time"]["stable_step"] == "gershgorin":
+            from ..gershgorin import GershgorinBound
+
+            bound = GershgorinBound(model)
+        stable = StableStep(model, frequency_factor(model, K_el), d.treatment, d.alpha, d.beta, gershgorin=bound)
         return CentralDifference(model, d.treatment, damping=damping, stable_step=stable)
     return implicit.make(name, model, cfg["time"], damping=damping)
 

@@ -1,0 +1,97 @@
+"""The Gershgorin bound of the elements' highest natural frequency, for the explicit stable step
+(``[time] stable_step = "gershgorin"``; :class:`~tongue_fem.stable_step.StableStep`).
+
+On the free degrees of freedom (not fixed, not in a rigid region, with mass m_i > 0) the squared
+frequencies of the elements' lumped-mass system are the eigenvalues of A = D K D, D = M^-1/2, and
+Gershgorin's theorem bounds them by the largest absolute row sum (A symmetric):
+
+    w_max^2 <= max_i sum_j |A_ij|.
+
+K(s) = sum_e s_e K_e is linear in the cells' activation scales s_e (the stiffening multiplies each
+cell's energy; tests/test_gershgorin_stable_step.py checks it), so by the triangle inequality
+
+    sum_j |A_ij| <= G_i(s) = sum_e |s_e| R_ei,   R_ei = sum_j |K_e,ij| / sqrt(m_i m_j),
+
+with R (n_cells, 3 k) the cells' own row sums at unit scale, computed once per model at the
+reference state: cells of one colour share no node (the tangent kernels' greedy colouring), so
+the tangent of one colour at unit scale holds each of its cells' entries alone and its row sums
+are theirs (one tangent per colour: 14 on the ICP tongue, ~0.09 s). A re-estimate is then one
+weighted count per block (``np.bincount``), microseconds against the run's steps.
+
+The bound holds at the reference geometry for every activation field, the assumption the
+element bound 2 c_d / L makes too (:mod:`tongue_fem.stable_step`); unlike it, it needs no
+calibration and is never below the assembly's highest frequency there. On the ICP tongue it is
+8065 rad/s against 15846 for the element bound and 5848 for the assembly's highest frequency
+(Lanczos). It needs cells whose stiffness couples only their own nodes: the tet4 ``anp``
+formulation (averaged nodal pressure over node stars) is refused.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class GershgorinBound:
+    """The cells' Gershgorin row sums of a model (module docstring).
+
+    model : a Model with ``blocks``, ``mass`` (n_nodes,) [kg], ``fixed_dofs`` (n_nodes, 3) and
+        ``rigid_mask()``; its reference positions ``X`` (n_nodes, 3) [m] are where the tangents are
+        taken. Raises ValueError naming the block for a formulation that is not cell-local.
+
+    Attributes: ``rows`` a list per block of (dofs (n_cells, 3 k) int64, R (n_cells, 3 k) float64
+    [1/s^2]); ``n_colours`` the tangents taken.
+    """
+
+    def __init__(self, model):
+        import scipy.sparse as sp
+
+        from .elements._tangent_kernels import _greedy_colouring
+
+        n3 = 3 * model.n_nodes
+        free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
+        m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
+        free &= m3 > 0
+        d = np.zeros(n3)
+        d[free] = 1.0 / np.sqrt(m3[free])
+        D = sp.diags(d)
+        self.n_dofs = n3
+        self.rows = []
+        self.n_colours = 0
+        for j, b in enumerate(model.blocks):
+            if b.formulation == "anp":
+                raise ValueError(f"time.stable_step = \"gershgorin\": element block {j} (cells {b.offset}.."
+                                 f"{b.offset + b.n_elements - 1}) uses the tet4 'anp' formulation, "
+                                 "whose stiffness couples node stars, not cells; use stable_step = \"element\"")
+            ne, k = b.conn.shape
+            dofs = (3 * np.asarray(b.conn, np.int64)[:, :, None] + np.arange(3)).reshape(ne, 3 * k)
+            R = np.zeros((ne, 3 * k))
+            if ne:
+                order, cptr = _greedy_colouring(np.ascontiguousarray(b.conn, np.int64), model.n_nodes)
+                for c in range(len(cptr) - 1):
+                    cells = order[cptr[c]:cptr[c + 1]]
+                    scale = np.zeros(ne)
+                    scale[cells] = 1.0
+                    A = D @ abs(b.tangent(model.X, scale)) @ D
+                    r = np.asarray(A.sum(axis=1)).ravel()
+                    R[cells] = r[dofs[cells]]
+                    self.n_colours += 1
+            self.rows.append((b.offset, ne, dofs, R))
+
+    def row_sums(self, control) -> np.ndarray:
+        """G (3 n_nodes,) [1/s^2]: sum_e |s_e| R_ei at every dof for the cells' scales
+        ``control.element_scale`` (n_cells,); 0 at the dofs that are not free."""
+        scale = np.asarray(control.element_scale, dtype=np.float64)
+        G = np.zeros(self.n_dofs)
+        for offset, ne, dofs, R in self.rows:
+            if ne:
+                s = np.abs(scale[offset:offset + ne])
+                G += np.bincount(dofs.ravel(), weights=(s[:, None] * R).ravel(), minlength=self.n_dofs)
+        return G
+
+    def frequency(self, control) -> tuple[float, int]:
+        """(w [rad/s], node): the bound sqrt(max_i G_i) and the node of the dof that sets it (-1
+        when no dof is free)."""
+        G = self.row_sums(control)
+        if not len(G) or not G.max() > 0:
+            return 0.0, -1
+        i = int(np.argmax(G))
+        return float(np.sqrt(G[i])), i // 3
