@@ -177,3 +177,12 @@ def test_on_the_icp_tongue_the_bound_is_between_the_assembly_and_half_the_elemen
     w_true = float(np.sqrt(largest_eigenvalue(mass_scaled_free(m, m.element_tangent(m.X, ctrl)), tol=1e-8)))
     assert w_true <= w_g <= 0.55 * w_el
     assert abs(w_g - 8065) < 10 and abs(w_el - 15846) < 10 and abs(w_true - 5848) < 10
+
+
+def test_info_names_the_gershgorin_bound_and_its_node():
+    import tongue_fem
+
+    b = build_model(box(divisions=(4, 3, 2)))
+    out = tongue_fem.info(b)
+    lim, src, node = b.integrator.stable_dt(b.model.passive_control())
+    assert out["stable_dt_set_by"] == f"gershgorin bound, node {node}" and out["stable_dt_s"] == lim

@@ -56,7 +56,7 @@ def info(scene, overrides=None) -> dict:
         "node_sets": {k: int(len(v)) for k, v in m.mesh.node_sets.items()},
         "contact": {},
         "stable_dt_s": float(dt),
-        "stable_dt_set_by": src if src != "element" else f"element {idx}",
+        "stable_dt_set_by": {"element": f"element {idx}", "gershgorin": f"gershgorin bound, node {idx}"}.get(src, src),
         "integrator": integ.name,
         "initial_penetration": built.report.get("initial_penetration", {}),
     }
