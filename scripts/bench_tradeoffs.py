@@ -61,6 +61,7 @@ CASES = {
     "medium_reduced": (["mesh.formulation='reduced'"], "hex formulation reduced (1 point + hourglass)"),
     "medium_mass_scaling_2x": (["time.mass_scaling_dt=MS2"], "selective mass scaling to 2 x the stable step"),
     "medium_mass_scaling_4x": (["time.mass_scaling_dt=MS4"], "selective mass scaling to 4 x the stable step"),
+    "medium_gershgorin": (["time.stable_step='gershgorin'"], "the opt-in Gershgorin stable-step bound (issue 16, round 13)"),
     "medium_K_over_mu_50": ([f"material.bulk_modulus={100 * C10}"], "K/mu = 50 (default K = 10 C10 is K/mu = 5): a model change"),
     "coarse_fbar": (["mesh.resolution='coarse'"], "coarse resolution"),
     "coarse_fbar_safety0.5": (["mesh.resolution='coarse'", "time.safety=0.5"], None),
