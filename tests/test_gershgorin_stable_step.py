@@ -186,3 +186,52 @@ def test_info_names_the_gershgorin_bound_and_its_node():
     out = tongue_fem.info(b)
     lim, src, node = b.integrator.stable_dt(b.model.passive_control())
     assert out["stable_dt_set_by"] == f"gershgorin bound, node {node}" and out["stable_dt_s"] == lim
+
+
+# ------------------------------------------------------------------ the extremes of test_extremes.py
+GERSHGORIN = ['time.stable_step="gershgorin"']
+
+
+def test_extremes_nearly_incompressible_and_a_step_at_0p99_of_its_limit_run(tmp_path):
+    """K / mu = 1e4 (the bulk wave sets the step) at the automatic step, and the soft box at a
+    fixed step 0.99 of the Gershgorin limit: both run, finite, at the scale of the static sag."""
+    from test_extremes import assert_clean_outcome, box as ext_box, limit_of, run
+
+    stiff = ext_box(bulk_modulus=2.0e4 * 1037.0)
+    lim = limit_of(stiff, GERSHGORIN)
+    assert lim < limit_of(ext_box(), GERSHGORIN) / 20
+    duration = 8 * 0.9 * lim
+    stiff["output"]["every"] = duration / 2
+    res = run(stiff, tmp_path / "stiff", duration, GERSHGORIN)
+    assert res.status == "ok", res.message
+    assert res.summary["dt"] == pytest.approx(0.9 * lim, rel=1e-6)
+    assert_clean_outcome(res, tmp_path / "stiff", duration, duration / 2)
+    sc = ext_box()
+    lim = limit_of(sc, GERSHGORIN)
+    sc["time"] = {"dt": 0.99 * lim}
+    duration = 300 * 0.99 * lim
+    sc["output"]["every"] = duration / 5
+    res = run(sc, tmp_path / "soft", duration, GERSHGORIN)
+    assert res.status == "ok", res.message
+    assert res.summary["steps"] >= 300
+    assert_clean_outcome(res, tmp_path / "soft", duration, duration / 5)
+    assert res.summary["max_displacement_m"] < 5e-3
+
+
+def test_extremes_five_g_gravity_and_zero_damping_on_the_builtin_tongue(tmp_path):
+    from test_extremes import assert_clean_outcome, run
+
+    sc = {"scene": {"name": "5g"}, "mesh": {"source": "builtin:tongue", "resolution": "coarse"},
+          "gravity": {"acceleration": 49.05}, "damping": PAPER_DAMPING.copy(), "output": {"every": 0.01, "contour": False}}
+    res = run(sc, tmp_path / "5g", 0.04, GERSHGORIN)
+    assert res.status == "ok", res.message
+    assert res.summary["dt_limit_set_by"].startswith(("the elements' Gershgorin bound", "component"))
+    assert_clean_outcome(res, tmp_path / "5g", 0.04, 0.01)
+    sc = {"scene": {"name": "undamped"}, "mesh": {"source": "builtin:tongue", "resolution": "coarse"},
+          "gravity": {}, "damping": {"alpha": 0.0, "beta": 0.0}, "output": {"every": 0.005, "contour": False}}
+    res = run(sc, tmp_path / "undamped", 0.04, GERSHGORIN)
+    assert res.status == "ok", res.message
+    assert_clean_outcome(res, tmp_path / "undamped", 0.04, 0.005)
+    tot = np.asarray(res.history["energy_total"])
+    V = np.asarray(res.history["energy_gravity"])
+    assert np.abs(tot).max() < 0.03 * np.abs(V).max()  # test_extremes' bound for the element step

@@ -167,6 +167,12 @@ class Simulation:
         """The loop's :data:`LOOP_COUNTERS` (references: pickle or copy them to keep them)."""
         return {k: getattr(self, k) for k in self.LOOP_COUNTERS}
 
+    @property
+    def dt_set_by(self) -> str:
+        """What sets the stable step now: ``"element N"``, ``"the elements' Gershgorin bound at node
+        N"`` or ``"component 'NAME'"``."""
+        return self._source_text()
+
     def _source_text(self, src: str | None = None, idx: int | None = None) -> str:
         """What sets the stable step (the loop's, or ``src`` and ``idx`` as the bound gave them)."""
         src, idx = (self.dt_source, self.dt_index) if src is None else (src, idx)
@@ -174,6 +180,10 @@ class Simulation:
             return f"element {idx}"
         if src == "gershgorin":
             return f"the elements' Gershgorin bound at node {idx}"
+        if src == "implicit":
+            return "the implicit integrator (no stability limit)"
+        if src == "none":
+            return "nothing (no deformable cell)"
         return f"component {src!r}"
 
     # -------------------------------------------------------------- energies
