@@ -12,8 +12,9 @@ cell's energy; tests/test_gershgorin_stable_step.py checks it), so by the triang
 
     sum_j |A_ij| <= G_i(s) = sum_e |s_e| R_ei,   R_ei = sum_j |K_e,ij| / sqrt(m_i m_j),
 
-with R (n_cells, 3 k) the cells' own row sums at unit scale, computed once per model at the
-reference state: cells of one colour share no node (the tangent kernels' greedy colouring), so
+with R (n_cells, 3 k) the cells' own row sums at unit scale, computed once per model at its
+initial positions X (the state the element bound is calibrated at; with a stress-free
+``[mesh] reference`` the tangent there includes the prestress): cells of one colour share no node (the tangent kernels' greedy colouring), so
 the tangent of one colour at unit scale holds each of its cells' entries alone and its row sums
 are theirs (one tangent per colour: 14 on the ICP tongue, ~0.09 s). A re-estimate is then one
 weighted count per block (``np.bincount``), microseconds against the run's steps.
@@ -34,7 +35,7 @@ class GershgorinBound:
     """The cells' Gershgorin row sums of a model (module docstring).
 
     model : a Model with ``blocks``, ``mass`` (n_nodes,) [kg], ``fixed_dofs`` (n_nodes, 3) and
-        ``rigid_mask()``; its reference positions ``X`` (n_nodes, 3) [m] are where the tangents are
+        ``rigid_mask()``; its initial positions ``X`` (n_nodes, 3) [m] are where the tangents are
         taken. Raises ValueError naming the block for a formulation that is not cell-local.
 
     Attributes: ``rows`` a list per block of (dofs (n_cells, 3 k) int64, R (n_cells, 3 k) float64
