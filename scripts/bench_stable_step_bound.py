@@ -19,10 +19,11 @@ Lagrangian multipliers never updated (``al_update = "off"``: a pure penalty) and
 pairs, and the largest nodal distance between the two final states of each. Writes scripts/results/bench_stable_step_bound.json (``--out``).
 ``--gershgorin`` instead measures the opt-in ``time.stable_step = "gershgorin"`` bound
 (tongue_fem.gershgorin): its steps and final state against the default's and a half-step
-reference (:func:`gershgorin_study`), into scripts/results/bench_stable_step_gershgorin.json.
+reference (:func:`gershgorin_study`), and with ``--all-scenes`` every paper scene with either bound
+(:func:`gershgorin_scenes`), into scripts/results/bench_stable_step_gershgorin.json.
 
     python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
-    python scripts/bench_stable_step_bound.py --gershgorin [--icp DIR] [--duration 1.0]
+    python scripts/bench_stable_step_bound.py --gershgorin [--all-scenes] [--icp DIR] [--duration 1.0]
 """
 from __future__ import annotations
 
@@ -181,6 +182,64 @@ def gershgorin_study(source: str, duration: float) -> dict:
     return out
 
 
+def gershgorin_scenes(source: str) -> dict:
+    """Every paper scene (scenes/paper/*.toml, ``paper`` preset, each its own duration) with the
+    element bound, with ``time.stable_step = "gershgorin"`` and at half the element bound's step
+    (safety 0.45, the reference): status, steps, loop seconds, the largest nodal distance between
+    the first two final states and of each from the reference's. Thresholds, written before the
+    runs: the same status in every scene; final states within 0.05 mm of each other (3x the
+    Figure 5 default's own distance from a half-step run, 0.016 mm) where both ran to the end
+    (a first run without the references missed it in fig3_supine, 0.114 mm, and fig5_supine,
+    0.070 mm, so the references were added, with the Figure 5 study's threshold:) and the
+    Gershgorin run within 3x the default's distance from the reference in every scene."""
+    import time
+
+    from tongue_fem.build import build_model
+    from tongue_fem.errors import SimulationError
+    from tongue_fem.simulation import Simulation
+
+    rows = {}
+    for scene in sorted((ROOT / "scenes" / "paper").glob("*.toml")):
+        runs = {}
+        for bound, safety in (("element", 0.9), ("gershgorin", 0.9), ("reference", 0.45)):
+            b = build_model(scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"',
+                                    f'time.stable_step="{"element" if bound == "reference" else bound}"',
+                                    f"time.safety={safety}"])
+            sim = Simulation(b.model, b.integrator, b.settings)
+            t0 = time.perf_counter()
+            status, message = "ok", ""
+            try:
+                sim.run()
+            except SimulationError as exc:
+                status, message = exc.status, str(exc)[:200]
+            runs[bound] = {"status": status, "message": message, "steps": sim.steps_taken, "t_end_s": sim.state.t,
+                           "loop_s": time.perf_counter() - t0, "max_displacement_m": sim.max_displacement,
+                           "x": sim.state.x.copy()}
+        e, g, r = runs["element"], runs["gershgorin"], runs["reference"]
+
+        def dist(a, b):
+            return float(np.max(np.linalg.norm(a["x"] - b["x"], axis=1))) if a["status"] == b["status"] == "ok" else None
+
+        d, de, dg = dist(e, g), dist(e, r), dist(g, r)
+        rows[scene.stem] = {k: {kk: vv for kk, vv in v.items() if kk != "x"} for k, v in runs.items()}
+        rows[scene.stem].update({"final_state_max_nodal_distance_m": d, "element_from_reference_m": de,
+                                 "gershgorin_from_reference_m": dg})
+        mm = lambda v: f"{v * 1e3:.4f}" if v is not None else "-"  # noqa: E731
+        print(f"{scene.stem:12s} element {e['status']:8s} {e['steps']:6d} steps {e['loop_s']:6.1f} s | gershgorin "
+              f"{g['status']:8s} {g['steps']:6d} steps {g['loop_s']:6.1f} s | {mm(d)} mm apart; from the half-step "
+              f"reference ({r['steps']} steps): element {mm(de)}, gershgorin {mm(dg)} mm (largest displacement "
+              f"{r['max_displacement_m'] * 1e3:.3f} mm)", flush=True)
+    same = all(r["element"]["status"] == r["gershgorin"]["status"] for r in rows.values())
+    close = all(r["final_state_max_nodal_distance_m"] is None or r["final_state_max_nodal_distance_m"] <= 5e-5
+                for r in rows.values())
+    within = all(r["gershgorin_from_reference_m"] is None or r["element_from_reference_m"] is None
+                 or r["gershgorin_from_reference_m"] <= 3 * r["element_from_reference_m"] for r in rows.values())
+    out = {"scenes": rows, "verdict": {"same_status_in_every_scene": same, "final_states_within_0p05_mm": close,
+                                       "gershgorin_within_3x_the_default_distance_from_the_reference": within}}
+    print("verdict:", out["verdict"])
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
@@ -189,6 +248,8 @@ def main() -> int:
     ap.add_argument("--dt-study", action="store_true", help="also the final states at half the step, with and without contact")
     ap.add_argument("--gershgorin", action="store_true", help="only the speed / accuracy trade of time.stable_step = "
                     "\"gershgorin\" (writes bench_stable_step_gershgorin.json unless --out)")
+    ap.add_argument("--all-scenes", action="store_true", help="with --gershgorin: also every paper scene, element "
+                    "bound against the Gershgorin bound")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
@@ -200,6 +261,8 @@ def main() -> int:
             return 1
         res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper",
                "gershgorin_study_icp": gershgorin_study(sources[0], a.duration if a.duration > 0 else 1.0)}
+        if a.all_scenes:
+            res["gershgorin_paper_scenes_icp"] = gershgorin_scenes(sources[0])
         out = Path(a.out or ROOT / "scripts" / "results" / "bench_stable_step_gershgorin.json")
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(res, indent=1) + "\n")
