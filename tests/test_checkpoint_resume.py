@@ -33,6 +33,9 @@ COARSE = ['mesh.resolution="coarse"', "output.contour=false"]
 # (integrator overrides, duration [s], stop at the first step with t >= t1 [s])
 CASES = {
     "central_difference": (['time.integrator="central_difference"'], 0.05, 0.0213),   # dt auto, on its grid
+    # the opt-in Gershgorin stable-step bound (issue 16, round 13): its re-estimates keep no state
+    "central_difference_gershgorin": (['time.integrator="central_difference"', 'time.stable_step="gershgorin"'],
+                                      0.05, 0.0213),
     "backward_euler": (['time.integrator="backward_euler"', "time.dt=0.005"], 0.05, 0.021),
     # the static integrator: a sequence of steady-state equilibria under fig5's shifted commands
     # with contact (its kept factorisation is rebuilt from its matrix on resume)
