@@ -13,15 +13,15 @@ cell's energy; tests/test_gershgorin_stable_step.py checks it), so by the triang
     sum_j |A_ij| <= G_i(s) = sum_e |s_e| R_ei,   R_ei = sum_j |K_e,ij| / sqrt(m_i m_j),
 
 with R (n_cells, 3 k) the cells' own row sums at unit scale, computed once per model at its
-initial positions X (the state the element bound is calibrated at; with a stress-free
-``[mesh] reference`` the tangent there includes the prestress): cells of one colour share no node (the tangent kernels' greedy colouring), so
-the tangent of one colour at unit scale holds each of its cells' entries alone and its row sums
-are theirs (one tangent per colour: 14 on the ICP tongue, ~0.09 s). A re-estimate is then one
-weighted count per block (``np.bincount``), microseconds against the run's steps.
+initial positions X (where the element bound is calibrated; with a stress-free ``[mesh]
+reference`` the tangent there includes the prestress). Cells of one colour share no node (the
+tangent kernels' greedy colouring), so the tangent of one colour at unit scale holds each of its
+cells' entries alone and its row sums are theirs: one tangent per colour (14 on the ICP tongue,
+~0.09 s). A re-estimate is then one weighted count per block (``np.bincount``, ~0.1 ms).
 
-The bound holds at the reference geometry for every activation field, the assumption the
-element bound 2 c_d / L makes too (:mod:`tongue_fem.stable_step`); unlike it, it needs no
-calibration and is never below the assembly's highest frequency there. On the ICP tongue it is
+The bound holds at the initial geometry for every activation field, the assumption the element
+bound 2 c_d / L makes too (:mod:`tongue_fem.stable_step`); unlike it, it needs no calibration and
+is never below the assembly's highest frequency there. On the ICP tongue it is
 8065 rad/s against 15846 for the element bound and 5848 for the assembly's highest frequency
 (Lanczos). It needs cells whose stiffness couples only their own nodes: the tet4 ``anp``
 formulation (averaged nodal pressure over node stars) is refused.
