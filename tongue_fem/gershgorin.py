@@ -46,11 +46,11 @@ class GershgorinBound:
         import scipy.sparse as sp
 
         from .elements._tangent_kernels import _greedy_colouring
+        from .stable_step import free_dofs
 
         n3 = 3 * model.n_nodes
-        free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
+        free = free_dofs(model)
         m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
-        free &= m3 > 0
         d = np.zeros(n3)
         d[free] = 1.0 / np.sqrt(m3[free])
         D = sp.diags(d)

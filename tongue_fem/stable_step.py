@@ -46,33 +46,39 @@ def max_frequency(model, control, factor: float = 1.0, state=None) -> tuple[floa
     fibers' last positions; None: the start of a run).
     """
     best, idx = element_frequency(model, control, factor)
-    src = "element" if idx >= 0 else "none"
+    best, src = _with_components(model, control, state, best, "element" if idx >= 0 else "none")
+    return best, src, idx
+
+
+def _with_components(model, control, state, best: float, src: str) -> tuple[float, str]:
+    """(w, source): the elements' bound ``best`` [rad/s] with every force component's own bound
+    added in quadrature (springs, penalties and fibers act in parallel with the elements on the
+    nodes they touch: a conservative sum of the two); source the last component whose own bound
+    is above the sum so far, else ``src``."""
     for c in model.components:
         om = float(c.max_frequency(model, control, state))
-        # springs and penalties act in parallel with the elements: add their bound to the
-        # element bound on the nodes they touch (a conservative sum of the two)
         if om > 0:
             tot = float(np.sqrt(best ** 2 + om ** 2))
             if om > best:
                 src = c.name
             best = tot
-    return best, src, idx
+    return best, src
 
 
 def gershgorin_max_frequency(model, control, bound, state=None) -> tuple[float, str, int]:
     """:func:`max_frequency` with the elements' part from ``bound`` (a
     :class:`~tongue_fem.gershgorin.GershgorinBound`): source ``"gershgorin"`` with the node that sets
-    it as index, or the component whose own bound is the larger, as there."""
+    it as index, or the component whose own bound is the larger (index -1), as there."""
     best, node = bound.frequency(control)
-    src, idx = ("gershgorin", node) if node >= 0 else ("none", -1)
-    for c in model.components:
-        om = float(c.max_frequency(model, control, state))
-        if om > 0:  # in parallel with the elements: in quadrature (max_frequency)
-            tot = float(np.sqrt(best ** 2 + om ** 2))
-            if om > best:
-                src, idx = c.name, -1
-            best = tot
-    return best, src, idx
+    best, src = _with_components(model, control, state, best, "gershgorin" if node >= 0 else "none")
+    return best, src, node if src == "gershgorin" else -1
+
+
+def free_dofs(model) -> np.ndarray:
+    """(3 n_nodes,) bool: the free degrees of freedom (not fixed, not in a rigid region, with
+    mass), dof 3 i + k."""
+    free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
+    return free & (np.repeat(model.mass, 3) > 0)
 
 
 def mass_scaled_free(model, K):
@@ -80,10 +86,8 @@ def mass_scaled_free(model, K):
     mass) for the stiffness K (3n, 3n) [N/m], or None with fewer than 2 of them."""
     import scipy.sparse as sp
 
-    free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
     m3 = np.repeat(model.mass, 3)
-    free &= m3 > 0
-    idx = np.flatnonzero(free)
+    idx = np.flatnonzero(free_dofs(model))
     if len(idx) < 2:
         return None
     Dm = sp.diags(1.0 / np.sqrt(m3[idx]))

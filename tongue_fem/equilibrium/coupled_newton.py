@@ -2,9 +2,9 @@
 
 Every direction is a Newton direction with the Jacobian at the iterate assembled (sparse part and
 the rank-one activation terms; the element tangents those of the last direction where no node
-coordinate has moved by more than ``tangent_reuse_strain`` of the shortest element since) and either factorised
-there (a sparse Cholesky of the sparse
-part's symmetric part, or SuperLU; + Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
+coordinate has moved by more than ``tangent_reuse_strain`` of the shortest element since) and
+either factorised there (a sparse Cholesky of the sparse part's symmetric part, or SuperLU;
++ Woodbury: :mod:`.coupled_solver`) or, when a factorisation of
 a nearby state is kept (``reuse``), preconditioned with it; either way solved by GMRES
 (:mod:`.krylov`) to a relative accuracy that follows the residual (1e-2 |R|/scale, within [1e-11,
 1e-3]); GMRES failing within ``krylov_iterations``, or its last solve taking more than
