@@ -29,6 +29,7 @@ import argparse
 import importlib.util
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -55,6 +56,7 @@ CONTOUR_MM = 0.05
 def _load(name: str):
     spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # the pool's workers find its functions by module name
     spec.loader.exec_module(mod)
     return mod
 
@@ -181,8 +183,8 @@ def report(res) -> str:
     st = res["stability"]
     lines.append(f"stability study (coarse built-in tongue): T1 {'met' if st['T1_met'] else 'NOT met'}; "
                  f"{st['runs_with_different_steps']} of {st['runs_compared']} run pairs took different steps")
-    w = (8, 7, 26, 26)
-    lines.append(_row(("c [1/m]", "beta", "word element / gershgorin", "auto dt [us] el / ge"), w))
+    w = (8, 7, 26, 28)
+    lines.append(_row(("c [1/m]", "beta", "word element / gershgorin", "auto dt at end [us] el / ge"), w))
     for r in st["gain"]:
         a = r["runs"].get("auto")
         dts = f"{1e6 * a['element']['dt_s']:.1f} / {1e6 * a['gershgorin']['dt_s']:.1f}" if a and a["element"]["dt_s"] else "-"
@@ -231,17 +233,18 @@ def main(argv=None):
         import pickle
 
         with open(args.from_raw, "rb") as fh:
-            results, total = pickle.load(fh)
+            results, total, load = pickle.load(fh)
     else:
         print(f"{len(every)} runs ({len(shared)} backward Euler, shared), {args.jobs} at a time", flush=True)
         t0 = time.perf_counter()
         results = rp.run_pool(every, args.jobs)
         total = time.perf_counter() - t0
+        load = os.getloadavg()[0]
         if args.raw:
             import pickle
 
             with open(args.raw, "wb") as fh:
-                pickle.dump((results, total), fh)
+                pickle.dump((results, total, load), fh)
     th = {"hold_max_mm": rp.HOLD_MAX_MM, "drift_mean_mm": rp.DRIFT_MEAN_MM, "half_of_reflex": rp.HALF_OF_REFLEX,
           "supine_worse": rp.SUPINE_WORSE, "force_tol": rp.FORCE_TOL, "force_near": rp.FORCE_NEAR,
           "growth_limit": rp.GROWTH_LIMIT, "pen_tol": rp.PEN_TOL}
@@ -252,7 +255,7 @@ def main(argv=None):
            "thresholds": {"force_rel": FORCE_REL, "contour_mm": CONTOUR_MM, "written": "2026-12-24, before the runs"},
            "reproduction_thresholds": th, "sources": sorted(sources), "builtin_resolution": args.builtin_resolution,
            "gain_duration_s": args.gain_duration, "sweep_duration_s": args.sweep_duration, "total_wall_s": total,
-           "load_average_at_end": os.getloadavg()[0], "stability": judged["stability"], "judged": judged,
+           "load_average_at_end": load, "stability": judged["stability"], "judged": judged,
            "T1_met": judged["stability"]["T1_met"], "T2_met": judged["T2_met"]}
     del res["judged"]["stability"]
     text = report(res)
