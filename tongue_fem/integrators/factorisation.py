@@ -17,7 +17,7 @@ Kinds
     analysis once per node-block pattern), a solve 0.33-0.36 ms alone as cholespy's, and inside
     the time loops, where the factor no longer sits in the cache, at least as fast (it reads each
     stored value once per solve: 4.1 MB). Measured in the preview, paper and static loops
-    (README, issue 16), hence the default;
+    (docs/SPEED.md, issue 16), hence the default;
   - the ``cholespy`` wheel (CHOLMOD), where installed (the tests' extra: the comparison backend).
 
   When the matrix is not positive definite (CHOLMOD refuses it, the supernodal factor meets a
