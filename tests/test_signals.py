@@ -49,6 +49,7 @@ def test_stop_on_signals_installs_for_the_block_and_restores_the_previous_handle
         pass
 
     old = signal.signal(signal.SIGTERM, mine)
+    int_before = signal.getsignal(signal.SIGINT)  # default_int_handler, or SIG_IGN in a background job
     try:
         with pytest.raises(RuntimeError):
             with stop_on_signals() as stop:
@@ -56,7 +57,7 @@ def test_stop_on_signals_installs_for_the_block_and_restores_the_previous_handle
                     assert signal.getsignal(s) == stop.handle
                 raise RuntimeError("the block fails")
         assert signal.getsignal(signal.SIGTERM) is mine
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGINT) is int_before
     finally:
         signal.signal(signal.SIGTERM, old)
 

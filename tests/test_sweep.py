@@ -262,6 +262,14 @@ def test_cli_exit_codes_and_outputs(cluster, scene, tmp_path):
     assert [r["status"] for r in csv.DictReader((tmp_path / "d" / "sweep.csv").open())] == ["pending"]
 
 
+def _sigint_as_in_a_terminal():
+    """The child's SIGINT as a terminal's foreground job has it (default), also when the tests run
+    as a background job, whose children inherit SIGINT ignored (and then rightly ignore Ctrl-C)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _ten_point_sweep_with_a_finished_point(scene, out, start_new_session=False):
     """A `tongue-sim sweep` of 10 one-second points on 2 workers, returned (Popen) once its table
     shows a finished point (or after 120 s, or when it ended)."""
@@ -270,7 +278,7 @@ def _ten_point_sweep_with_a_finished_point(scene, out, start_new_session=False):
     cmd = [sys.executable, "-m", "tongue_fem.cli", "sweep", str(scene), "--set", "scene.duration=1.0", "--workers", "2",
            "--grid", "material.c10=" + ",".join(str(2.0e4 + 1e3 * i) for i in range(10)), "-o", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                         start_new_session=start_new_session)
+                         start_new_session=start_new_session, preexec_fn=_sigint_as_in_a_terminal)
     deadline = time.time() + 120
     while time.time() < deadline and p.poll() is None:
         try:
