@@ -20,10 +20,13 @@ pairs, and the largest nodal distance between the two final states of each. Writ
 ``--gershgorin`` instead measures the opt-in ``time.stable_step = "gershgorin"`` bound
 (tongue_fem.gershgorin): its steps and final state against the default's and a half-step
 reference (:func:`gershgorin_study`), and with ``--all-scenes`` every paper scene with either bound
-(:func:`gershgorin_scenes`), into scripts/results/bench_stable_step_gershgorin.json.
+(:func:`gershgorin_scenes`), into scripts/results/bench_stable_step_gershgorin.json; with
+``--held-multipliers`` the Figure 5 study with the contact multipliers never updated, into
+scripts/results/bench_stable_step_gershgorin_held.json (is the option's accuracy cost the
+multipliers' once-a-step update?).
 
     python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
-    python scripts/bench_stable_step_bound.py --gershgorin [--all-scenes] [--icp DIR] [--duration 1.0]
+    python scripts/bench_stable_step_bound.py --gershgorin [--all-scenes] [--held-multipliers] [--icp DIR] [--duration 1.0]
 """
 from __future__ import annotations
 
@@ -139,14 +142,23 @@ def dt_study(source: str, duration: float) -> dict:
     return out
 
 
-def gershgorin_study(source: str, duration: float) -> dict:
+HELD_MM = 1e-3  # mm: gershgorin_study's threshold with the multipliers held (its docstring)
+
+
+def gershgorin_study(source: str, duration: float, extra_overrides=()) -> dict:
     """The speed / accuracy trade of ``time.stable_step = "gershgorin"``: the scene with the default
     element bound and with the Gershgorin bound (both at the preset's safety 0.9), against a
     reference at half the default's step (the element bound at safety 0.45); steps, loop seconds
     (one process, the runs one after another; the speed verdict is bench_speed.py's
     ``paper_gershgorin`` phase) and the largest nodal distance of each final state from the
     reference's. Thresholds, written before the runs: the Gershgorin run's distance within 3x
-    the default's, and at most 1 % of the largest displacement."""
+    the default's, and at most 1 % of the largest displacement.
+
+    ``extra_overrides`` go to every run (``--held-multipliers``: ``contact.al_update = "off"``, the
+    contact a pure penalty at the start's multipliers). Threshold of that study, written before its
+    run (round 14): both bounds' final states within HELD_MM = 1e-3 mm of the reference's, i.e. with
+    the multipliers' once-a-step update taken out, the step no longer matters at either bound (round
+    10's dt study found 2e-5-3e-5 mm for the default)."""
     import time
 
     from tongue_fem.build import build_model
@@ -156,7 +168,8 @@ def gershgorin_study(source: str, duration: float) -> dict:
     for label, extra in (("element, safety 0.9 (default)", ['time.stable_step="element"', "time.safety=0.9"]),
                          ("gershgorin, safety 0.9", ['time.stable_step="gershgorin"', "time.safety=0.9"]),
                          ("reference: element, safety 0.45", ['time.stable_step="element"', "time.safety=0.45"])):
-        b = build_model(SCENE, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"'] + extra)
+        b = build_model(SCENE, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"'] + extra
+                        + list(extra_overrides))
         Simulation(b.model, b.integrator, b.settings, duration=5e-4).run()  # kernels loaded
         sim = Simulation(b.model, b.integrator, b.settings, duration=duration)
         t0 = time.perf_counter()
@@ -165,7 +178,7 @@ def gershgorin_study(source: str, duration: float) -> dict:
                        "dt_last_s": sim.dt, "dt_min_s": sim.dt_min, "max_displacement_m": sim.max_displacement,
                        "set_by_at_end": sim.dt_source}
     ref = runs["reference: element, safety 0.45"]
-    out = {"duration_s": duration, "runs": {}}
+    out = {"duration_s": duration, "extra_overrides": list(extra_overrides), "runs": {}}
     for label, r in runs.items():
         d = float(np.max(np.linalg.norm(r["x"] - ref["x"], axis=1)))
         out["runs"][label] = {k: v for k, v in r.items() if k != "x"} | {"final_state_max_nodal_distance_from_reference_m": d,
@@ -178,6 +191,8 @@ def gershgorin_study(source: str, duration: float) -> dict:
                       "gershgorin_within_1_percent_of_the_largest_displacement": bool(g <= 0.01 * ref["max_displacement_m"]),
                       "steps_ratio_default_over_gershgorin": runs["element, safety 0.9 (default)"]["steps"]
                       / runs["gershgorin, safety 0.9"]["steps"]}
+    if extra_overrides:
+        out["verdict"]["both_within_held_mm_of_the_reference"] = bool(max(e, g) <= HELD_MM * 1e-3)
     print("verdict:", out["verdict"])
     return out
 
@@ -250,6 +265,8 @@ def main() -> int:
                     "\"gershgorin\" (writes bench_stable_step_gershgorin.json unless --out)")
     ap.add_argument("--all-scenes", action="store_true", help="with --gershgorin: also every paper scene, element "
                     "bound against the Gershgorin bound")
+    ap.add_argument("--held-multipliers", action="store_true", help="with --gershgorin: the contact multipliers "
+                    "never updated (contact.al_update = \"off\"; writes bench_stable_step_gershgorin_held.json unless --out)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
@@ -259,11 +276,13 @@ def main() -> int:
         if not (sources and sources[0].startswith("icp:")):
             print("the Gershgorin study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
             return 1
+        held = ['contact.al_update="off"'] if a.held_multipliers else []
         res = {"scene": "scenes/paper/fig5_upright.toml, time.quality = paper",
-               "gershgorin_study_icp": gershgorin_study(sources[0], a.duration if a.duration > 0 else 1.0)}
+               "gershgorin_study_icp": gershgorin_study(sources[0], a.duration if a.duration > 0 else 1.0, held)}
         if a.all_scenes:
             res["gershgorin_paper_scenes_icp"] = gershgorin_scenes(sources[0])
-        out = Path(a.out or ROOT / "scripts" / "results" / "bench_stable_step_gershgorin.json")
+        name = "bench_stable_step_gershgorin_held.json" if held else "bench_stable_step_gershgorin.json"
+        out = Path(a.out or ROOT / "scripts" / "results" / name)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(res, indent=1) + "\n")
         print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
