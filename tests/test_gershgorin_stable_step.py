@@ -3,7 +3,6 @@ its row sums are the cells' own, it bounds the highest frequency for any activat
 0.9 of it is stable while one above the true limit is not, and the default stays the element bound."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from tongue_fem.build import build_model
 from tongue_fem.errors import SimulationError
 from tongue_fem.gershgorin import GershgorinBound
 from tongue_fem.simulation import Simulation
+from tongue_fem.stable_step import free_dofs
 
 PAPER_DAMPING = {"alpha": 10.0, "beta": 0.7}
 
@@ -25,11 +25,6 @@ def box(bound="gershgorin", divisions=(6, 4, 4), distortion=0.45, **mesh):
             "material": {"model": "yeoh", "c10": 1037.0, "c20": 486.0}, "fixed": [{"nodes": "x <= 0.0"}],
             "gravity": {}, "damping": PAPER_DAMPING.copy(), "time": {"stable_step": bound},
             "output": {"every": 0.01, "contour": False}}
-
-
-def free_dofs(model) -> np.ndarray:
-    free = ~(np.asarray(model.fixed_dofs, bool) | model.rigid_mask()[:, None]).reshape(-1)
-    return free & (np.repeat(model.mass, 3) > 0)
 
 
 def true_omega(model, scale):
@@ -155,12 +150,7 @@ def test_full_activation_on_the_builtin_tongue_runs_stably():
     assert w1 > 1.5 * w0
 
 
-ICP = Path(os.environ.get("TONGUE_FEM_ICP_DIR", "")) if os.environ.get("TONGUE_FEM_ICP_DIR") else \
-    Path(__file__).resolve().parents[2] / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry"
-
-
-@pytest.mark.skipif(not (ICP / "tongue.elem").is_file(), reason="the ICP reference files are not here")
-def test_on_the_icp_tongue_the_bound_is_between_the_assembly_and_half_the_element_bound():
+def test_on_the_icp_tongue_the_bound_is_between_the_assembly_and_half_the_element_bound(icp_dir):
     """The module docstring's figures: 8065 rad/s against 5848 (the assembly, Lanczos) and 15846
     (the element bound) at the reference state."""
     import json
@@ -169,7 +159,7 @@ def test_on_the_icp_tongue_the_bound_is_between_the_assembly_and_half_the_elemen
 
     root = Path(__file__).resolve().parents[1]
     b = build_model(root / "scenes" / "paper" / "fig5_upright.toml",
-                    [f"mesh.source={json.dumps(f'icp:{ICP}')}", 'time.quality="paper"', 'time.stable_step="gershgorin"'])
+                    [f"mesh.source={json.dumps(f'icp:{icp_dir}')}", 'time.quality="paper"', 'time.stable_step="gershgorin"'])
     m, ss = b.model, b.integrator.stable_step
     ctrl = m.passive_control()
     w_g, _ = ss.gershgorin.frequency(ctrl)
