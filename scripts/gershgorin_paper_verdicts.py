@@ -61,24 +61,8 @@ def _load(name: str):
     return mod
 
 
-def _icp_dir(arg):
-    from tongue_fem.datasets import DatasetError, resolve_icp_source
-
-    if arg:
-        return str(Path(arg).resolve())
-    try:
-        return str(resolve_icp_source("icp"))
-    except DatasetError:
-        pass
-    env = os.environ.get("TONGUE_FEM_ICP_DIR")
-    if env and Path(env).is_dir():
-        return env
-    return str(DEFAULT_ICP) if DEFAULT_ICP.is_dir() else None
-
-
 def _cd_run(job) -> bool:
-    return "time.integrator=central_difference" in job["overrides"] and not any(
-        o.startswith("time.integrator=backward_euler") for o in job["overrides"])
+    return "time.integrator=central_difference" in job["overrides"]
 
 
 def jobs(rp, sources, gain_duration, sweep_duration, delays):
@@ -194,8 +178,8 @@ def report(res) -> str:
         lines.append(f"  delay {d['delay_ms']:>3} ms: grows {e['grows']} / {g['grows']}, growth {e['growth']:.3f} / "
                      f"{g['growth']:.3f}, dt {1e6 * (e['dt_s'] or 0):.1f} / {1e6 * (g['dt_s'] or 0):.1f} us, "
                      f"wall {e['wall_s']:.1f} / {g['wall_s']:.1f} s")
-    lines.append(f"Figure 5 explicit check: T2 {'met' if res['judged']['T2_met'] else 'NOT met'}")
-    for key, v in res["judged"]["explicit"].items():
+    lines.append(f"Figure 5 explicit check: T2 {'met' if res['T2_met'] else 'NOT met'}")
+    for key, v in res["explicit"].items():
         for h in v["heads"]:
             if "force_rel_diff" not in h:
                 lines.append(f"  {key} {h['head']}: status {h['element']['status']} / {h['gershgorin']['status']}")
@@ -222,11 +206,14 @@ def main(argv=None):
     ap.add_argument("--raw", help="also pickle the raw runs to this file (not for the repository)")
     ap.add_argument("--from-raw", help="judge the runs pickled by --raw instead of running them again")
     args = ap.parse_args(argv)
+    from tongue_fem.datasets import available_icp_source, icp_source_argument
+
     rp, rr = _load("reproduce_paper"), _load("reproduce_report")
     sources = {"builtin": ["mesh.source=builtin:tongue", f"mesh.resolution={args.builtin_resolution}"]}
-    icp = _icp_dir(args.icp)
+    icp = icp_source_argument(args.icp) if args.icp else available_icp_source(os.environ.get("TONGUE_FEM_ICP_DIR"),
+                                                                              DEFAULT_ICP)
     if icp:
-        sources["icp"] = [f"mesh.source=icp:{icp}"]
+        sources["icp"] = [f"mesh.source={icp}"]
     shared, by_bound = jobs(rp, sources, args.gain_duration, args.sweep_duration, not args.no_delays)
     every = shared + [j for b in BOUNDS for j in by_bound[b]]
     if args.from_raw:
@@ -245,9 +232,7 @@ def main(argv=None):
 
             with open(args.raw, "wb") as fh:
                 pickle.dump((results, total, load), fh)
-    th = {"hold_max_mm": rp.HOLD_MAX_MM, "drift_mean_mm": rp.DRIFT_MEAN_MM, "half_of_reflex": rp.HALF_OF_REFLEX,
-          "supine_worse": rp.SUPINE_WORSE, "force_tol": rp.FORCE_TOL, "force_near": rp.FORCE_NEAR,
-          "growth_limit": rp.GROWTH_LIMIT, "pen_tol": rp.PEN_TOL}
+    th = rp.thresholds()
     sh = [r for r in results if "bound" not in r]
     judged = judge(rr, th, rp.PAPER, sh, [r for r in results if "bound" in r])
     res = {"command": "python scripts/gershgorin_paper_verdicts.py"
@@ -255,16 +240,14 @@ def main(argv=None):
            "thresholds": {"force_rel": FORCE_REL, "contour_mm": CONTOUR_MM, "written": "2026-12-24, before the runs"},
            "reproduction_thresholds": th, "sources": sorted(sources), "builtin_resolution": args.builtin_resolution,
            "gain_duration_s": args.gain_duration, "sweep_duration_s": args.sweep_duration, "total_wall_s": total,
-           "load_average_at_end": load, "stability": judged["stability"], "judged": judged,
-           "T1_met": judged["stability"]["T1_met"], "T2_met": judged["T2_met"]}
-    del res["judged"]["stability"]
+           "load_average_at_end": load, **judged, "T1_met": judged["stability"]["T1_met"]}
     text = report(res)
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(res, indent=1, default=float)
-    if icp:  # no path of this machine in the results
-        text = text.replace(icp, "$TONGUE_FEM_ICP_DIR")
+    if icp and icp.startswith("icp:"):  # no path of this machine in the results
+        text = text.replace(icp[4:], "$TONGUE_FEM_ICP_DIR")
     out.write_text(text, encoding="utf-8")
     print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out.name} in {total:.0f} s")
 

@@ -152,6 +152,13 @@ def _group_forces(model, hist):
     return {k: np.asarray(v).tolist() for k, v in out.items()}
 
 
+def thresholds() -> dict:
+    """The verdict thresholds above, as the analysis (reproduce_report) reads them."""
+    return {"hold_max_mm": HOLD_MAX_MM, "drift_mean_mm": DRIFT_MEAN_MM, "half_of_reflex": HALF_OF_REFLEX,
+            "supine_worse": SUPINE_WORSE, "force_tol": FORCE_TOL, "force_near": FORCE_NEAR,
+            "growth_limit": GROWTH_LIMIT, "pen_tol": PEN_TOL}
+
+
 def run_one(job: dict) -> dict:
     """One run; an implicit figure run whose Newton iteration fails is rerun once with central
     difference at its stable step (both attempts reported: ``first_attempt``). Not a stability
@@ -363,9 +370,7 @@ def finish(args, argv, results, total, sources, icp, icp_dir, analysis, markdown
            "settings": {"builtin_resolution": args.builtin_resolution, "icp": shown(icp) if icp else None, "jobs": args.jobs,
                         "gain_duration": args.gain_duration, "sweep_duration": args.sweep_duration,
                         "default_shift_s": DEFAULT_SHIFT, "shifts_s": list(SHIFTS), "contour_times_s": list(CONTOUR_TIMES)},
-           "thresholds": {"hold_max_mm": HOLD_MAX_MM, "drift_mean_mm": DRIFT_MEAN_MM, "half_of_reflex": HALF_OF_REFLEX,
-                          "supine_worse": SUPINE_WORSE, "force_tol": FORCE_TOL, "force_near": FORCE_NEAR,
-                          "growth_limit": GROWTH_LIMIT, "pen_tol": PEN_TOL},
+           "thresholds": thresholds(),
            "paper": PAPER, "total_wall_s": total}
     analysis.analyse(res, results, sources, out, icp_dir)
     res["runs"] = [{k: v for k, v in r.items() if k != "x"} for r in results]
