@@ -38,8 +38,8 @@ class GershgorinBound:
         ``rigid_mask()``; its initial positions ``X`` (n_nodes, 3) [m] are where the tangents are
         taken. Raises ValueError naming the block for a formulation that is not cell-local.
 
-    Attributes: ``rows`` a list per block of (dofs (n_cells, 3 k) int64, R (n_cells, 3 k) float64
-    [1/s^2]); ``n_colours`` the tangents taken.
+    Attributes: ``rows`` a list per block of (offset (its first cell), n_cells, dofs (n_cells, 3 k)
+    int64, R (n_cells, 3 k) float64 [1/s^2]); ``n_dofs`` = 3 n_nodes; ``n_colours`` the tangents taken.
     """
 
     def __init__(self, model):
