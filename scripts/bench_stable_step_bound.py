@@ -23,10 +23,13 @@ reference (:func:`gershgorin_study`), and with ``--all-scenes`` every paper scen
 (:func:`gershgorin_scenes`), into scripts/results/bench_stable_step_gershgorin.json; with
 ``--held-multipliers`` the Figure 5 study with the contact multipliers never updated, into
 scripts/results/bench_stable_step_gershgorin_held.json (is the option's accuracy cost the
-multipliers' once-a-step update?).
+multipliers' once-a-step update?). ``--contact-overshoot``: the built-in tongue pressed on the palate
+(tests/test_contact_tongue.py's scene) with either bound at three safeties, how far a transient
+penetration goes past FTOLN against the step (:func:`contact_overshoot`).
 
     python scripts/bench_stable_step_bound.py [--icp DIR] [--duration 1.0] [--builtin] [--dt-study]
     python scripts/bench_stable_step_bound.py --gershgorin [--all-scenes] [--held-multipliers] [--icp DIR] [--duration 1.0]
+    python scripts/bench_stable_step_bound.py --contact-overshoot
 """
 from __future__ import annotations
 
@@ -255,6 +258,47 @@ def gershgorin_scenes(source: str) -> dict:
     return out
 
 
+OVERSHOOT_RUNS = (("element", 0.45), ("element", 0.7), ("element", 0.9), ("gershgorin", 0.45), ("gershgorin", 0.7),
+                  ("gershgorin", 0.9))
+
+
+def contact_overshoot() -> dict:
+    """How far a transient penetration goes past FTOLN against the step: the built-in tongue pressed
+    on the hard palate (tests/test_contact_tongue.py's scene: coarse, head down, 0.5 s, multipliers
+    updated every step while a node presses) with either bound at safety 0.45, 0.7 and 0.9; steps,
+    the last dt, the largest and the final penetration of the hard palate over its FTOLN.
+    Thresholds, written before this function's first run (after a one-off run in round 14 had shown
+    the numbers): the largest overshoot increases with the step over the six runs, and the default
+    (element bound, safety 0.9) stays within the test's 5 %."""
+    import importlib.util
+
+    from tongue_fem.run import run_scene
+
+    spec = importlib.util.spec_from_file_location("test_contact_tongue", ROOT / "tests" / "test_contact_tongue.py")
+    scenes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(scenes)
+    ftoln = scenes.FTOLN["hard_palate"]
+    rows = []
+    for bound, safety in OVERSHOOT_RUNS:
+        sc = scenes.push_up_scene("builtin:tongue", 0.5)
+        sc["time"] = {"stable_step": bound, "safety": safety}
+        res = run_scene(sc, write=False)
+        c = res.summary["contact"]["hard_palate"]
+        rows.append({"bound": bound, "safety": safety, "status": res.status, "steps": res.summary["steps"],
+                     "dt_s": res.summary["dt"], "max_penetration_over_ftoln": c["max_penetration_m"] / ftoln,
+                     "final_penetration_over_ftoln": c["final_penetration_m"] / ftoln})
+        r = rows[-1]
+        print(f"{bound:10s} safety {safety:4.2f}: {r['steps']:5d} steps, dt {r['dt_s'] * 1e6:6.1f} us, largest penetration "
+              f"{r['max_penetration_over_ftoln']:.4f} FTOLN, final {r['final_penetration_over_ftoln']:.4f}")
+    by_dt = sorted(rows, key=lambda r: r["dt_s"])
+    default = next(r for r in rows if r["bound"] == "element" and r["safety"] == 0.9)
+    verdict = {"overshoot_increases_with_the_step": all(a["max_penetration_over_ftoln"] < b["max_penetration_over_ftoln"]
+                                                        for a, b in zip(by_dt, by_dt[1:])),
+               "default_within_5_percent": bool(default["max_penetration_over_ftoln"] <= 1.05)}
+    print("verdict:", verdict)
+    return {"scene": "tests/test_contact_tongue.py push_up_scene('builtin:tongue', 0.5)", "runs": rows, "verdict": verdict}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
@@ -267,8 +311,16 @@ def main() -> int:
                     "bound against the Gershgorin bound")
     ap.add_argument("--held-multipliers", action="store_true", help="with --gershgorin: the contact multipliers "
                     "never updated (contact.al_update = \"off\"; writes bench_stable_step_gershgorin_held.json unless --out)")
+    ap.add_argument("--contact-overshoot", action="store_true", help="only the palate contact's overshoot past FTOLN "
+                    "against the step, either bound (writes bench_stable_step_contact_overshoot.json unless --out)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
+    if a.contact_overshoot:
+        out = Path(a.out or ROOT / "scripts" / "results" / "bench_stable_step_contact_overshoot.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(contact_overshoot(), indent=1) + "\n")
+        print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
+        return 0
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     sources = ([f"icp:{icp}"] if (icp / "tongue.elem").is_file() else []) + (["builtin:tongue"] if a.builtin or not
                                                                                (icp / "tongue.elem").is_file() else [])

@@ -12,15 +12,20 @@ from tongue_fem.run import run_scene
 FTOLN = {"hard_palate": 2.0e-4, "soft_palate": 2.0e-4, "mandible": 3.0e-4}
 
 
-def _push_up(source, duration, resolution="coarse"):
-    scene = {
+def push_up_scene(source, duration, resolution="coarse") -> dict:
+    """The scene (a dict): head down, the tongue pressed on its targets by gravity (module docstring);
+    also scripts/bench_stable_step_bound.py's --contact-overshoot study."""
+    return {
         "scene": {"name": "push_up", "duration": duration},
         "mesh": {"source": source, "resolution": resolution, "formulation": "reduced"},
         "gravity": {"head": "head_down"},
         "damping": {"alpha": 10.0, "beta": 0.7},
         "contact": {"pairs": list(FTOLN), "fkn": 0.1, "ftoln": list(FTOLN.values()), "al_update": "pressing"},
     }
-    res = run_scene(scene, write=False)
+
+
+def _push_up(source, duration, resolution="coarse"):
+    res = run_scene(push_up_scene(source, duration, resolution), write=False)
     assert res.status == "ok", res.message
     return res
 
@@ -40,7 +45,7 @@ def test_builtin_tongue_pressed_on_the_palate_holds_ftoln():
     # a node's multiplier is raised once it exceeds FTOLN, so it hovers at FTOLN (within 5 %). The
     # multipliers are updated once a step, so the largest overshoot grows with the step: 2.6 % at
     # 200 us, 3.8 % at 312 us, 4.9 % at this scene's automatic 401 us, 6.2 % at the Gershgorin
-    # bound's 524 us (measured in round 14 of issue 16; docs/SPEED.md)
+    # bound's 524 us (round 14 of issue 16: scripts/bench_stable_step_bound.py --contact-overshoot)
     for pair, tol in FTOLN.items():
         assert s[pair]["max_penetration_m"] <= 1.05 * tol, (pair, s[pair])
         assert s[pair]["final_penetration_m"] <= 1.05 * tol, (pair, s[pair])
