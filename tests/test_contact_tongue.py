@@ -43,9 +43,10 @@ def test_builtin_tongue_pressed_on_the_palate_holds_ftoln():
     # the dorsum reaches the hard palate and is held there
     assert s["hard_palate"]["final_force_N"] > 0.05
     # a node's multiplier is raised once it exceeds FTOLN, so it hovers at FTOLN (within 5 %). The
-    # multipliers are updated once a step, so the largest overshoot grows with the step: 2.6 % at
-    # 200 us, 3.8 % at 312 us, 4.9 % at this scene's automatic 401 us, 6.2 % at the Gershgorin
-    # bound's 524 us (round 14 of issue 16: scripts/bench_stable_step_bound.py --contact-overshoot)
+    # multipliers are updated once a step, so the largest overshoot grows with the step, nearly in
+    # proportion: 2.6 % at 200 us, 3.8 % at 312 us, 4.9 % at this scene's automatic 401 us, 6.2 % at
+    # the Gershgorin bound's 524 us (round 14 of issue 16: scripts/bench_stable_step_bound.py
+    # --contact-overshoot; not strictly, 4.8 % at the Gershgorin bound's 408 us)
     for pair, tol in FTOLN.items():
         assert s[pair]["max_penetration_m"] <= 1.05 * tol, (pair, s[pair])
         assert s[pair]["final_penetration_m"] <= 1.05 * tol, (pair, s[pair])
