@@ -1,0 +1,139 @@
+"""Does the Gershgorin stable step still hold where the tongue deforms most? (issue 16, round 15)
+
+``[time] stable_step = "gershgorin"`` (tongue_fem/gershgorin.py; the default ``"auto"`` on branch
+proposal/gershgorin-default) bounds the elements' highest frequency by the Gershgorin row sums of
+the lumped-mass system **at the reference geometry**, scaled by each cell's activation. What it
+leaves out is the stiffening a large strain brings (the Yeoh C20 term, the F-bar pressure at a
+compressed cell) and the contact and fiber tangents beyond their own bounds. The element bound
+leaves them out too, but it sits 1.96x further from the assembly's frequency on the ICP tongue, so
+the switch spends that hidden margin. This study runs scenes chosen for large strain, strong
+activation and heavy contact with the Gershgorin bound at the preset's safety 0.9, and at a few
+times takes the true highest frequency (Lanczos, the calibration's eigenvalue) of
+
+* the elements' tangent at the current state, against the Gershgorin bound for the same
+  activation (``ratio_elements``), and
+* the whole tangent (springs, fibers, contact), against the bound the step was taken from
+  (elements and components in quadrature; ``ratio_whole``).
+
+A ratio above 1 means the bound no longer holds at that state; above 1 / safety = 1.11, a step of
+0.9 x the bound is past the true limit. Thresholds, written before the first run (the session's
+log): X1 every run ends ok (no instability, no inverted element); X2 at every mark the elements'
+ratio <= 1. The largest ratios are reported (X3). Writes
+scripts/results/bench_gershgorin_extremes.json (``--out``).
+
+    python scripts/bench_gershgorin_extremes.py [--icp DIR] [--out FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_ICP = ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongue3d" / "geometry"
+SCENES = ROOT / "scenes" / "paper"
+#: (name, scene file, duration [s], overrides beyond the source, the preset and the bound, marks [s])
+CASES = (
+    ("ICP fig5_upright (the paper scene)", "fig5_upright.toml", 1.0, [], (0.0, 0.1, 0.3, 1.0)),
+    ("ICP fig5_supine at 5 g", "fig5_supine.toml", 0.5, ["gravity.acceleration=49.05"], (0.0, 0.1, 0.3, 0.5)),
+    ("ICP strong commands: GGP, HG, STY, TRANS at 0.7 of rest", "fig5_upright.toml", 0.5,
+     ["muscles.lambda={GGP = 0.7, HG = 0.7, STY = 0.7, TRANS = 0.7}"], (0.0, 0.1, 0.2, 0.3, 0.5)),
+    ("built-in tongue, head down at 5 g (pressed on the palate)", "fig3_upright.toml", 0.5,
+     ['gravity.head="head_down"', "gravity.acceleration=49.05"], (0.0, 0.1, 0.3, 0.5)),
+)
+
+
+def _highest_frequency():
+    spec = importlib.util.spec_from_file_location("bench_stable_step_bound", ROOT / "scripts" / "bench_stable_step_bound.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.highest_frequency
+
+
+def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, icp: str) -> dict:
+    from tongue_fem.build import build_model
+    from tongue_fem.errors import SimulationError
+    from tongue_fem.simulation import Simulation
+    from tongue_fem.stable_step import gershgorin_max_frequency
+
+    highest_frequency = _highest_frequency()
+    source = "builtin:tongue" if name.startswith("built-in") else f"icp:{icp}"
+    b = build_model(SCENES / scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"',
+                                     'time.stable_step="gershgorin"'] + list(extra))
+    m, integ = b.model, b.integrator
+    ss = integ.stable_step
+    gb = ss.gershgorin
+    todo = sorted(marks)
+    rows = []
+
+    def at_mark(sim, st):
+        if todo and st.t >= todo[0] - 1e-12:
+            todo.pop(0)
+            c = sim.control
+            w_el = highest_frequency(m, m.element_tangent(st.x, c))
+            w_all = highest_frequency(m, m.tangent(st, c))
+            w_g = gb.frequency(c)[0]
+            w_used = gershgorin_max_frequency(m, c, gb, st)[0]  # what the step is taken from
+            disp = float(((st.x - m.X) ** 2).sum(axis=1).max() ** 0.5)
+            rows.append({"t_s": st.t, "dt_s": sim.dt, "max_activation_scale": float(c.element_scale.max()),
+                         "max_displacement_m": disp, "true_elements_rad_s": w_el, "gershgorin_rad_s": w_g,
+                         "ratio_elements": w_el / w_g, "true_whole_rad_s": w_all, "bound_in_use_rad_s": w_used,
+                         "ratio_whole": w_all / w_used})
+            r = rows[-1]
+            print(f"  t {st.t:5.3f} s: dt {sim.dt * 1e6:6.1f} us, s_max {r['max_activation_scale']:5.2f}, |u| "
+                  f"{disp * 1e3:5.2f} mm; elements {w_el:6.0f} / Gershgorin {w_g:6.0f} rad/s = {r['ratio_elements']:.3f}"
+                  + f"; whole {w_all:6.0f} / bound {w_used:6.0f} = {r['ratio_whole']:.3f}", flush=True)
+        return True
+
+    sim = Simulation(m, integ, b.settings, duration=duration)
+    sim.callbacks.append(at_mark)
+    t0 = time.perf_counter()
+    status, message = "ok", ""
+    try:
+        sim.run()
+    except SimulationError as exc:
+        status, message = exc.status or "error", str(exc)[:300]
+    out = {"name": name, "scene": f"scenes/paper/{scene}", "source": source.split(":")[0], "duration_s": duration,
+           "overrides": list(extra), "status": status, "message": message, "steps": sim.steps_taken,
+           "wall_s": time.perf_counter() - t0, "marks": rows,
+           "max_ratio_elements": max(r["ratio_elements"] for r in rows) if rows else None,
+           "max_ratio_whole": max(r["ratio_whole"] for r in rows) if rows else None}
+    print(f"{name}: {status}, {sim.steps_taken} steps; largest ratio, elements {out['max_ratio_elements']:.3f}, "
+          f"whole {out['max_ratio_whole']:.3f}", flush=True)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
+    ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_gershgorin_extremes.json"))
+    a = ap.parse_args()
+    icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
+    if not (icp / "tongue.elem").is_file():
+        print("this study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
+        return 1
+    runs = []
+    for case in CASES:
+        print(case[0], flush=True)
+        runs.append(run_case(*case, icp=str(icp)))
+    verdict = {"X1_every_run_ok": all(r["status"] == "ok" for r in runs),
+               "X2_elements_bound_holds_at_every_mark": all(r["max_ratio_elements"] is not None and r["max_ratio_elements"] <= 1.0
+                                                            for r in runs),
+               "X3_largest_ratio_elements": max(r["max_ratio_elements"] or 0.0 for r in runs),
+               "X3_largest_ratio_whole": max(r["max_ratio_whole"] or 0.0 for r in runs)}
+    print("verdict:", verdict)
+    res = {"bound": 'time.stable_step = "gershgorin", time.quality = "paper" (safety 0.9)',
+           "icp": "$TONGUE_FEM_ICP_DIR", "runs": runs, "verdict": verdict}
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1) + "\n")
+    print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
