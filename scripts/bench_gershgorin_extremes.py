@@ -18,7 +18,9 @@ times takes the true highest frequency (Lanczos, the calibration's eigenvalue) o
 A ratio above 1 means the bound no longer holds at that state; above 1 / safety = 1.11, a step of
 0.9 x the bound is past the true limit. Thresholds, written before the first run (the session's
 log): X1 every run ends ok (no instability, no inverted element); X2 at every mark the elements'
-ratio <= 1. The largest ratios are reported (X3). Writes
+ratio <= 1. The largest ratios are reported (X3). Then (added after that run, which met both) the
+scenes again and three at 20 g with each bound: the element bound, this one, and
+``"gershgorin_current"`` (the bound at the current state; thresholds G1 / G2 in ``main``). Writes
 scripts/results/bench_gershgorin_extremes.json (``--out``).
 
     python scripts/bench_gershgorin_extremes.py [--icp DIR] [--out FILE]
@@ -47,6 +49,16 @@ CASES = (
 )
 
 
+#: the strains of 20 g (added after the first run; the last one, a collapse, is reported, not judged)
+HARD = (
+    ("ICP supine at 20 g", "fig3_supine.toml", 0.5, ["gravity.acceleration=196.2"], (0.1, 0.3, 0.5)),
+    ("built-in tongue, head down at 20 g", "fig3_upright.toml", 0.5,
+     ['gravity.head="head_down"', "gravity.acceleration=196.2"], (0.1, 0.3, 0.5)),
+    ("built-in tongue, supine at 20 g (it collapses: 39 mm in 0.1 s)", "fig3_supine.toml", 0.3,
+     ["gravity.acceleration=196.2"], (0.1, 0.2)),
+)
+
+
 def _highest_frequency():
     spec = importlib.util.spec_from_file_location("bench_stable_step_bound", ROOT / "scripts" / "bench_stable_step_bound.py")
     mod = importlib.util.module_from_spec(spec)
@@ -54,19 +66,21 @@ def _highest_frequency():
     return mod.highest_frequency
 
 
-def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, icp: str) -> dict:
+def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, icp: str, bound: str = "gershgorin") -> dict:
+    """One scene with ``bound`` ("gershgorin" or "element"), the ratios at ``marks`` [s]."""
     from tongue_fem.build import build_model
     from tongue_fem.errors import SimulationError
     from tongue_fem.simulation import Simulation
-    from tongue_fem.stable_step import gershgorin_max_frequency
+    from tongue_fem.gershgorin import GershgorinBound
+    from tongue_fem.stable_step import gershgorin_max_frequency, max_frequency
 
     highest_frequency = _highest_frequency()
     source = "builtin:tongue" if name.startswith("built-in") else f"icp:{icp}"
     b = build_model(SCENES / scene, [f"mesh.source={json.dumps(source)}", 'time.quality="paper"',
-                                     'time.stable_step="gershgorin"'] + list(extra))
+                                     f'time.stable_step="{bound}"'] + list(extra))
     m, integ = b.model, b.integrator
     ss = integ.stable_step
-    gb = ss.gershgorin
+    gb = ss.gershgorin if ss.gershgorin is not None else GershgorinBound(m)  # the element runs: the bound beside
     todo = sorted(marks)
     rows = []
 
@@ -76,17 +90,18 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
             c = sim.control
             w_el = highest_frequency(m, m.element_tangent(st.x, c))
             w_all = highest_frequency(m, m.tangent(st, c))
-            w_g = gb.frequency(c)[0]
-            w_used = gershgorin_max_frequency(m, c, gb, st)[0]  # what the step is taken from
+            w_g = gb.frequency(c, st)[0]  # the reference-geometry bound ignores the state
+            w_used = (max_frequency(m, c, ss.factor, st) if bound == "element"  # what the step is taken from
+                      else gershgorin_max_frequency(m, c, gb, st))[0]
             disp = float(((st.x - m.X) ** 2).sum(axis=1).max() ** 0.5)
             rows.append({"t_s": st.t, "dt_s": sim.dt, "max_activation_scale": float(c.element_scale.max()),
                          "max_displacement_m": disp, "true_elements_rad_s": w_el, "gershgorin_rad_s": w_g,
                          "ratio_elements": w_el / w_g, "true_whole_rad_s": w_all, "bound_in_use_rad_s": w_used,
-                         "ratio_whole": w_all / w_used})
+                         "ratio_whole": w_all / w_used, "courant": w_all * sim.dt / 2.0})
             r = rows[-1]
             print(f"  t {st.t:5.3f} s: dt {sim.dt * 1e6:6.1f} us, s_max {r['max_activation_scale']:5.2f}, |u| "
                   f"{disp * 1e3:5.2f} mm; elements {w_el:6.0f} / Gershgorin {w_g:6.0f} rad/s = {r['ratio_elements']:.3f}"
-                  + f"; whole {w_all:6.0f} / bound {w_used:6.0f} = {r['ratio_whole']:.3f}", flush=True)
+                  + f"; whole {w_all:6.0f} / bound {w_used:6.0f} = {r['ratio_whole']:.3f}; Courant {r['courant']:.3f}", flush=True)
         return True
 
     sim = Simulation(m, integ, b.settings, duration=duration)
@@ -97,13 +112,14 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
         sim.run()
     except SimulationError as exc:
         status, message = exc.status or "error", str(exc)[:300]
-    out = {"name": name, "scene": f"scenes/paper/{scene}", "source": source.split(":")[0], "duration_s": duration,
+    out = {"name": name, "bound": bound, "scene": f"scenes/paper/{scene}", "source": source.split(":")[0], "duration_s": duration,
            "overrides": list(extra), "status": status, "message": message, "steps": sim.steps_taken,
            "wall_s": time.perf_counter() - t0, "marks": rows,
            "max_ratio_elements": max(r["ratio_elements"] for r in rows) if rows else None,
-           "max_ratio_whole": max(r["ratio_whole"] for r in rows) if rows else None}
-    print(f"{name}: {status}, {sim.steps_taken} steps; largest ratio, elements {out['max_ratio_elements']:.3f}, "
-          f"whole {out['max_ratio_whole']:.3f}", flush=True)
+           "max_ratio_whole": max(r["ratio_whole"] for r in rows) if rows else None,
+           "max_courant": max(r["courant"] for r in rows) if rows else None}
+    print(f"{name} ({bound}): {status}, {sim.steps_taken} steps; largest ratio, elements {out['max_ratio_elements']:.3f}, "
+          f"whole {out['max_ratio_whole']:.3f}; largest Courant number {out['max_courant']:.3f}", flush=True)
     return out
 
 
@@ -120,14 +136,30 @@ def main() -> int:
     for case in CASES:
         print(case[0], flush=True)
         runs.append(run_case(*case, icp=str(icp)))
+    # added after the first run (round 15): 20 g, where the reference-geometry bound went unstable,
+    # with each of the three bounds; thresholds written before the gershgorin_current runs: G1 the
+    # four cases above and the first two below end ok with it, G2 its Courant number w x dt / 2 <= 1
+    # at every mark (the whole tangent's true highest frequency at that state)
+    compare = []
+    for case in CASES + HARD:
+        for bound in ("element", "gershgorin", "gershgorin_current"):
+            if bound == "gershgorin" and case in CASES:
+                continue  # the runs above
+            print(f"{case[0]}, {bound}", flush=True)
+            compare.append(run_case(*case, icp=str(icp), bound=bound))
+    current = [r for r in compare if r["bound"] == "gershgorin_current" and r["name"] != HARD[-1][0]]
     verdict = {"X1_every_run_ok": all(r["status"] == "ok" for r in runs),
                "X2_elements_bound_holds_at_every_mark": all(r["max_ratio_elements"] is not None and r["max_ratio_elements"] <= 1.0
                                                             for r in runs),
                "X3_largest_ratio_elements": max(r["max_ratio_elements"] or 0.0 for r in runs),
-               "X3_largest_ratio_whole": max(r["max_ratio_whole"] or 0.0 for r in runs)}
+               "X3_largest_ratio_whole": max(r["max_ratio_whole"] or 0.0 for r in runs),
+               "G1_gershgorin_current_every_run_ok": all(r["status"] == "ok" for r in current),
+               "G2_gershgorin_current_courant_at_most_1": all(r["max_courant"] is not None and r["max_courant"] <= 1.0
+                                                             for r in current),
+               "status_by_bound": {f"{r['name']} / {r['bound']}": r["status"] for r in runs + compare}}
     print("verdict:", verdict)
     res = {"bound": 'time.stable_step = "gershgorin", time.quality = "paper" (safety 0.9)',
-           "icp": "$TONGUE_FEM_ICP_DIR", "runs": runs, "verdict": verdict}
+           "icp": "$TONGUE_FEM_ICP_DIR", "runs": runs, "compare_bounds": compare, "verdict": verdict}
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")

@@ -25,6 +25,13 @@ is never below the assembly's highest frequency there. On the ICP tongue it is
 8065 rad/s against 15846 for the element bound and 5848 for the assembly's highest frequency
 (Lanczos). It needs cells whose stiffness couples only their own nodes: the tet4 ``anp``
 formulation (averaged nodal pressure over node stars) is refused.
+
+:class:`CurrentGershgorinBound` (``[time] stable_step = "gershgorin_current"``) takes the same
+theorem on the assembled elements' tangent at the state of each re-estimate instead: one assembly
+(~3-4 ms on the ICP tongue) every ``reestimate_every`` steps, strict at that state, so the strain
+stiffening the bound above leaves out is in it (round 15 of issue 16: at 20 g supine the ICP
+tongue's highest frequency rises to 1.42x the reference-geometry bound and that run goes unstable;
+scripts/bench_gershgorin_extremes.py), and any formulation.
 """
 from __future__ import annotations
 
@@ -38,9 +45,11 @@ class GershgorinBound:
         ``rigid_mask()``; its initial positions ``X`` (n_nodes, 3) [m] are where the tangents are
         taken. Raises ValueError naming the block for a formulation that is not cell-local.
 
-    Attributes: ``rows`` a list per block of (offset (its first cell), n_cells, dofs (n_cells, 3 k)
+    Attributes: ``key`` the ``[time] stable_step`` value ("gershgorin"); ``rows`` a list per block of (offset (its first cell), n_cells, dofs (n_cells, 3 k)
     int64, R (n_cells, 3 k) float64 [1/s^2]); ``n_dofs`` = 3 n_nodes; ``n_colours`` the tangents taken.
     """
+
+    key = "gershgorin"
 
     def __init__(self, model):
         import scipy.sparse as sp
@@ -77,7 +86,7 @@ class GershgorinBound:
                     self.n_colours += 1
             self.rows.append((b.offset, ne, dofs, R))
 
-    def row_sums(self, control) -> np.ndarray:
+    def row_sums(self, control, state=None) -> np.ndarray:
         """G (3 n_nodes,) [1/s^2]: sum_e |s_e| R_ei at every dof for the cells' scales
         ``control.element_scale`` (n_cells,); 0 at the dofs that are not free."""
         scale = np.asarray(control.element_scale, dtype=np.float64)
@@ -88,11 +97,59 @@ class GershgorinBound:
                 G += np.bincount(dofs.ravel(), weights=(s[:, None] * R).ravel(), minlength=self.n_dofs)
         return G
 
-    def frequency(self, control) -> tuple[float, int]:
+    def frequency(self, control, state=None) -> tuple[float, int]:
         """(w [rad/s], node): the bound sqrt(max_i G_i) and the node of the dof that sets it (-1
-        when no dof is free)."""
-        G = self.row_sums(control)
-        if not len(G) or not G.max() > 0:
-            return 0.0, -1
-        i = int(np.argmax(G))
-        return float(np.sqrt(G[i])), i // 3
+        when no dof is free); ``state`` is not used (the bound is taken at the initial positions)."""
+        return _largest(self.row_sums(control))
+
+
+def _largest(G) -> tuple[float, int]:
+    """(sqrt(max G) [rad/s], the node of that dof), (0.0, -1) when no row sum is positive."""
+    if not len(G) or not G.max() > 0:
+        return 0.0, -1
+    i = int(np.argmax(G))
+    return float(np.sqrt(G[i])), i // 3
+
+
+class CurrentGershgorinBound:
+    """The Gershgorin bound of the elements' assembled tangent at the state it is asked at
+    (``[time] stable_step = "gershgorin_current"``): w_max^2 <= max_i sum_j |A_ij|, A = D K(x, s) D,
+    D = M^-1/2 on the free dofs, K the elements' tangent at the state's positions x and the cells'
+    activation scales s (one assembly, ~3-4 ms on the ICP tongue, at every stable-step re-estimate).
+
+    Unlike :class:`GershgorinBound` it is taken where the tongue is, so the stiffening a large strain
+    brings is in it (at 20 g supine the ICP tongue's highest frequency is 1.42x the reference-geometry
+    bound: scripts/bench_gershgorin_extremes.py), and the row sums of the sum K are never above the
+    sums of the cells' own (the triangle inequality): it is the tighter of the two at the initial
+    geometry. Any formulation (tet4 ``anp`` included: the assembled matrix needs no cell-local
+    stiffness). Between re-estimates (``[time] reestimate_every`` steps) the state moves on; the
+    safety factor covers that drift, as for every bound here.
+
+    model : a Model with ``mass`` (n_nodes,) [kg], ``fixed_dofs``, ``rigid_mask()``, ``X`` and
+        ``element_tangent(x, control)``. Attributes: ``key`` the ``[time] stable_step`` value
+        ("gershgorin_current"), ``d`` (3 n_nodes,) [kg^-1/2] M^-1/2 on the free dofs, 0 elsewhere.
+    """
+
+    key = "gershgorin_current"
+
+    def __init__(self, model):
+        from .stable_step import free_dofs
+
+        self.model = model
+        m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
+        free = free_dofs(model)
+        self.d = np.zeros(3 * model.n_nodes)  # M^-1/2 on the free dofs, 0 elsewhere
+        self.d[free] = 1.0 / np.sqrt(m3[free])
+
+    def row_sums(self, control, state=None) -> np.ndarray:
+        """G (3 n_nodes,) [1/s^2]: d_i sum_j |K_ij| d_j of the elements' tangent at ``state``'s
+        positions (the initial ones when None) for ``control``; 0 at the dofs that are not free."""
+        m = self.model
+        K = m.element_tangent(m.X if state is None else state.x, control).tocsr()
+        K.data = np.abs(K.data)
+        return self.d * (K @ self.d)
+
+    def frequency(self, control, state=None) -> tuple[float, int]:
+        """(w [rad/s], node) at ``state`` (None: the initial positions), as
+        :meth:`GershgorinBound.frequency`."""
+        return _largest(self.row_sums(control, state))

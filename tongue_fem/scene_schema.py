@@ -78,8 +78,10 @@ SECTIONS: dict = {
         Key("stable_step", "str", "element", doc="central difference: the elements' part of the stable-step bound: "
             "element (each cell's calibrated 2 c_d / L, DESIGN.md) | gershgorin (the lumped-mass system's "
             "Gershgorin row sums, strict at the reference geometry: 1.96x below the element bound on the ICP "
-            "tongue, so fewer steps; other numbers than element's; not with the tet4 anp formulation)",
-            choices=("element", "gershgorin")),
+            "tongue, so fewer steps; other numbers than element's; not with the tet4 anp formulation) | "
+            "gershgorin_current (the Gershgorin row sums of the elements' assembled tangent at the current state, "
+            "taken at every re-estimate: strict where the tongue is, large-strain stiffening included; any formulation)",
+            choices=("element", "gershgorin", "gershgorin_current")),
         Key("quality", "str", None, doc="preset: preview | paper | converged (see README)", choices=("preview", "paper", "converged")),
         Key("check_every", "int", 10, "", "steps between J <= 0 / energy-growth checks (non-finite values: every step)", min=1),
         Key("reestimate_every", "int", 50, "", "steps between stable-step re-estimates (0: never)", min=0),

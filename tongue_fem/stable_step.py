@@ -5,7 +5,7 @@
   L the cell's smallest height), times the calibration factor, and every force component's own
   bound (springs, penalties, fibers) added in quadrature on top;
 * :func:`gershgorin_max_frequency` -- the same with the elements' part from their Gershgorin bound
-  (:mod:`tongue_fem.gershgorin`; ``[time] stable_step = "gershgorin"``);
+  (:mod:`tongue_fem.gershgorin`; ``[time] stable_step = "gershgorin"`` or ``"gershgorin_current"``);
 * :func:`frequency_factor` -- calibrates the element bound once per model against the largest
   eigenvalue of M^-1/2 K0 M^-1/2 (Lanczos);
 * :func:`explicit_damped_limit` -- the central-difference limit with explicitly treated Rayleigh
@@ -69,7 +69,7 @@ def gershgorin_max_frequency(model, control, bound, state=None) -> tuple[float, 
     """:func:`max_frequency` with the elements' part from ``bound`` (a
     :class:`~tongue_fem.gershgorin.GershgorinBound`): source ``"gershgorin"`` with the node that sets
     it as index, or the component whose own bound is the larger (index -1), as there."""
-    best, node = bound.frequency(control)
+    best, node = bound.frequency(control, state)
     best, src = _with_components(model, control, state, best, "gershgorin" if node >= 0 else "none")
     return best, src, node if src == "gershgorin" else -1
 
@@ -159,9 +159,10 @@ class StableStep:
     Rayleigh constants. gershgorin : None (the default: the elements' part is the calibrated
     element bound, DESIGN.md) or a :class:`~tongue_fem.gershgorin.GershgorinBound` of the model
     (``[time] stable_step = "gershgorin"``): the elements' part is then its bound, strict at the
-    reference geometry and 1.96x below the element bound on the ICP tongue; source
-    ``"gershgorin"``, index the node that sets it. The components' bounds are added in
-    quadrature in both (:func:`max_frequency`).
+    reference geometry and 1.96x below the element bound on the ICP tongue; or a
+    :class:`~tongue_fem.gershgorin.CurrentGershgorinBound` (``"gershgorin_current"``), strict at the
+    state the limit is taken at. Source ``"gershgorin"`` for either, index the node that sets it.
+    The components' bounds are added in quadrature in all three (:func:`max_frequency`).
     """
 
     model: object
@@ -173,8 +174,9 @@ class StableStep:
 
     @property
     def bound(self) -> str:
-        """The elements' bound in use: ``"element"`` or ``"gershgorin"``."""
-        return "element" if self.gershgorin is None else "gershgorin"
+        """The elements' bound in use, as ``[time] stable_step`` names it: ``"element"``,
+        ``"gershgorin"`` or ``"gershgorin_current"``."""
+        return "element" if self.gershgorin is None else self.gershgorin.key
 
     def limit(self, control, state=None) -> tuple[float, str, int]:
         """(dt_max [s], source, index) for ``control`` at ``state`` (None: the start of a run)."""

@@ -31,6 +31,10 @@ def make_integrator(cfg, model):
             from ..gershgorin import GershgorinBound
 
             bound = GershgorinBound(model)
+        elif cfg["time"]["stable_step"] == "gershgorin_current":
+            from ..gershgorin import CurrentGershgorinBound
+
+            bound = CurrentGershgorinBound(model)
         stable = StableStep(model, frequency_factor(model, K_el), d.treatment, d.alpha, d.beta, gershgorin=bound)
         return CentralDifference(model, d.treatment, damping=damping, stable_step=stable)
     return implicit.make(name, model, cfg["time"], damping=damping)
