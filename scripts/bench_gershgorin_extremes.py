@@ -24,6 +24,7 @@ scenes again and three at 20 g with each bound: the element bound, this one, and
 scripts/results/bench_gershgorin_extremes.json (``--out``).
 
     python scripts/bench_gershgorin_extremes.py [--icp DIR] [--out FILE]
+    python scripts/bench_gershgorin_extremes.py --cause   # then: the strong case's contact-cadence runs
 """
 from __future__ import annotations
 
@@ -123,15 +124,43 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
     return out
 
 
+def contact_cadence(icp: str) -> dict:
+    """The strong-commands case at fixed steps (the element bound's 24.9 us and gershgorin_current's
+    45.1 us), 0.8 s, with the paper scenes' contact multipliers (updated every step while a node
+    presses: ``al_update = "pressing"``) and with them held (``"off"``): is its instability the
+    bound's or the multipliers' update? (added after the comparison's runs)."""
+    from tongue_fem.run import run_scene
+
+    name, scene, _, extra, _ = CASES[2]
+    rows = []
+    for dt in (2.49e-5, 4.51e-5):
+        for al in ("pressing", "off"):
+            ov = [f"mesh.source={json.dumps(f'icp:{icp}')}", 'time.quality="paper"', f"time.dt={dt!r}",
+                  "time.allow_unstable=true", f'contact.al_update="{al}"', "output.contour=false"] + list(extra)
+            r = run_scene(str(SCENES / scene), duration=0.8, overrides=ov, write=False)
+            rows.append({"dt_s": dt, "al_update": al, "status": r.status, "t_end_s": r.summary.get("simulated_time"),
+                         "message": r.message[:200]})
+            print(f"  dt {dt * 1e6:5.1f} us, al_update {al:8s}: {r.status} at {rows[-1]['t_end_s']:.3f} s", flush=True)
+    return {"case": name, "duration_s": 0.8, "runs": rows}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
     ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_gershgorin_extremes.json"))
+    ap.add_argument("--cause", action="store_true", help="only the strong case's contact-cadence runs, added to --out")
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     if not (icp / "tongue.elem").is_file():
         print("this study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
         return 1
+    if a.cause:
+        out = Path(a.out)
+        res = json.loads(out.read_text())
+        res["strong_case_contact_cadence"] = contact_cadence(str(icp))
+        out.write_text(json.dumps(res, indent=1) + "\n")
+        print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
+        return 0
     runs = []
     for case in CASES:
         print(case[0], flush=True)
