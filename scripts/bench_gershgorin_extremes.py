@@ -127,14 +127,15 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
 def contact_cadence(icp: str) -> dict:
     """The strong-commands case at fixed steps (the element bound's 24.9 us and gershgorin_current's
     45.1 us), 0.8 s, with the paper scenes' contact multipliers (updated every step while a node
-    presses: ``al_update = "pressing"``) and with them held (``"off"``): is its instability the
-    bound's or the multipliers' update? (added after the comparison's runs)."""
+    presses: ``al_update = "pressing"``), with the calm-gated ``"quasi_static"`` updates and with the
+    multipliers held (``"off"``): is its instability the bound's or the multipliers' updates? (added
+    after the comparison's runs)."""
     from tongue_fem.run import run_scene
 
     name, scene, _, extra, _ = CASES[2]
     rows = []
     for dt in (2.49e-5, 4.51e-5):
-        for al in ("pressing", "off"):
+        for al in ("pressing", "quasi_static", "off"):
             ov = [f"mesh.source={json.dumps(f'icp:{icp}')}", 'time.quality="paper"', f"time.dt={dt!r}",
                   "time.allow_unstable=true", f'contact.al_update="{al}"', "output.contour=false"] + list(extra)
             r = run_scene(str(SCENES / scene), duration=0.8, overrides=ov, write=False)
