@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tongue_fem.build import build_model
+from tongue_fem.errors import SimulationError
 from tongue_fem.gershgorin import CurrentGershgorinBound, GershgorinBound
 from tongue_fem.simulation import Simulation
 from tongue_fem.stable_step import free_dofs
@@ -95,3 +96,20 @@ def test_a_run_under_strong_gravity_is_stable_and_follows_the_strain():
     assert np.isfinite(sim.state.x).all() and sim.dt_source == "gershgorin"
     bound, ctrl = b.integrator.stable_step.gershgorin, b.model.passive_control()
     assert bound.frequency(ctrl, sim.state)[0] > bound.frequency(ctrl)[0]
+
+
+def test_a_fixed_dt_the_strained_state_no_longer_allows_stops_naming_the_bound():
+    """The limit at the sagged state falls below a fixed step taken at 0.99 of the initial one: the
+    run stops, saying which bound and why, instead of going on past the limit."""
+    sc = box("gershgorin_current")
+    sc["gravity"] = {"acceleration": 196.2}
+    b = build_model(sc)
+    lim = b.integrator.stable_dt(b.model.passive_control(), b.model.initial_state())[0]
+    sc["time"].update(dt=0.99 * lim, reestimate_every=5)
+    b = build_model(sc)
+    sim = Simulation(b.model, b.integrator, b.settings, duration=2000 * lim)
+    with pytest.raises(SimulationError) as ei:
+        sim.run()
+    assert ei.value.status == "unstable"
+    msg = str(ei.value)
+    assert "stability limit fell" in msg and "Gershgorin bound" in msg and "by the strain" in msg, msg

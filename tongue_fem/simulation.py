@@ -335,8 +335,14 @@ class Simulation:
             st = self.state
             raise SimulationError(
                 f"at step {st.step}, t = {st.t:.6g} s the stability limit fell to {lim:.4g} s "
-                f"(set by {self._source_text()}, e.g. by muscle stiffening) below the fixed dt = {self.dt:.4g} s; "
+                f"(set by {self._source_text()}, e.g. by muscle stiffening{self._strain_note()}) below the fixed dt = "
+                f"{self.dt:.4g} s; "
                 "use dt = \"auto\"", status="unstable", step=st.step, time=st.t, element=idx if src == "element" else None)
+
+    def _strain_note(self) -> str:
+        """", or by the strain" when the step limit follows the state (stable_step = "gershgorin_current")."""
+        ss = getattr(self.integrator, "stable_step", None)
+        return ", or by the strain" if getattr(ss, "bound", None) == "gershgorin_current" else ""
 
     def _check(self, s, integ) -> None:
         m = self.model
