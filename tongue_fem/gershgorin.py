@@ -28,7 +28,7 @@ formulation (averaged nodal pressure over node stars) is refused.
 
 :class:`CurrentGershgorinBound` (``[time] stable_step = "gershgorin_current"``) takes the same
 theorem on the assembled elements' tangent at the state of each re-estimate instead: one assembly
-(~3-4 ms on the ICP tongue) every ``reestimate_every`` steps, strict at that state, so the strain
+and its row sums (5.8 ms on the ICP tongue) every ``reestimate_every`` steps, strict at that state, so the strain
 stiffening the bound above leaves out is in it (round 15 of issue 16: at 20 g supine the ICP
 tongue's highest frequency rises to 1.42x the reference-geometry bound and that run goes unstable;
 scripts/bench_gershgorin_extremes.py), and any formulation.
@@ -45,8 +45,9 @@ class GershgorinBound:
         ``rigid_mask()``; its initial positions ``X`` (n_nodes, 3) [m] are where the tangents are
         taken. Raises ValueError naming the block for a formulation that is not cell-local.
 
-    Attributes: ``key`` the ``[time] stable_step`` value ("gershgorin"); ``rows`` a list per block of (offset (its first cell), n_cells, dofs (n_cells, 3 k)
-    int64, R (n_cells, 3 k) float64 [1/s^2]); ``n_dofs`` = 3 n_nodes; ``n_colours`` the tangents taken.
+    Attributes: ``key`` the ``[time] stable_step`` value ("gershgorin"); ``rows`` a list per block
+    of (offset (its first cell), n_cells, dofs (n_cells, 3 k) int64, R (n_cells, 3 k) float64
+    [1/s^2]); ``n_dofs`` = 3 n_nodes; ``n_colours`` the tangents taken.
     """
 
     key = "gershgorin"
@@ -115,7 +116,8 @@ class CurrentGershgorinBound:
     """The Gershgorin bound of the elements' assembled tangent at the state it is asked at
     (``[time] stable_step = "gershgorin_current"``): w_max^2 <= max_i sum_j |A_ij|, A = D K(x, s) D,
     D = M^-1/2 on the free dofs, K the elements' tangent at the state's positions x and the cells'
-    activation scales s (one assembly, ~3-4 ms on the ICP tongue, at every stable-step re-estimate).
+    activation scales s (one assembly and its row sums, 5.8 ms on the ICP tongue, at every stable-step
+    re-estimate: 134 of them, 0.78 s, in the ~7.7 s loop of a 1 s Figure 5 run).
 
     Unlike :class:`GershgorinBound` it is taken where the tongue is, so the stiffening a large strain
     brings is in it (at 20 g supine the ICP tongue's highest frequency is 1.42x the reference-geometry

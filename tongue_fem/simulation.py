@@ -340,7 +340,8 @@ class Simulation:
                 "use dt = \"auto\"", status="unstable", step=st.step, time=st.t, element=idx if src == "element" else None)
 
     def _strain_note(self) -> str:
-        """", or by the strain" when the step limit follows the state (stable_step = "gershgorin_current")."""
+        """The words ', or by the strain' when the step limit follows the state
+        (``stable_step = "gershgorin_current"``), else nothing."""
         ss = getattr(self.integrator, "stable_step", None)
         return ", or by the strain" if getattr(ss, "bound", None) == "gershgorin_current" else ""
 
