@@ -56,14 +56,9 @@ class GershgorinBound:
         import scipy.sparse as sp
 
         from .elements._tangent_kernels import _greedy_colouring
-        from .stable_step import free_dofs
 
         n3 = 3 * model.n_nodes
-        free = free_dofs(model)
-        m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
-        d = np.zeros(n3)
-        d[free] = 1.0 / np.sqrt(m3[free])
-        D = sp.diags(d)
+        D = sp.diags(_inverse_sqrt_mass(model))
         self.n_dofs = n3
         self.rows = []
         self.n_colours = 0
@@ -87,7 +82,7 @@ class GershgorinBound:
                     self.n_colours += 1
             self.rows.append((b.offset, ne, dofs, R))
 
-    def row_sums(self, control, state=None) -> np.ndarray:
+    def row_sums(self, control) -> np.ndarray:
         """G (3 n_nodes,) [1/s^2]: sum_e |s_e| R_ei at every dof for the cells' scales
         ``control.element_scale`` (n_cells,); 0 at the dofs that are not free."""
         scale = np.asarray(control.element_scale, dtype=np.float64)
@@ -102,6 +97,17 @@ class GershgorinBound:
         """(w [rad/s], node): the bound sqrt(max_i G_i) and the node of the dof that sets it (-1
         when no dof is free); ``state`` is not used (the bound is taken at the initial positions)."""
         return _largest(self.row_sums(control))
+
+
+def _inverse_sqrt_mass(model) -> np.ndarray:
+    """d (3 n_nodes,) [kg^-1/2]: M^-1/2 on the free dofs (stable_step.free_dofs), 0 elsewhere."""
+    from .stable_step import free_dofs
+
+    m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
+    free = free_dofs(model)
+    d = np.zeros(3 * model.n_nodes)
+    d[free] = 1.0 / np.sqrt(m3[free])
+    return d
 
 
 def _largest(G) -> tuple[float, int]:
@@ -135,13 +141,8 @@ class CurrentGershgorinBound:
     key = "gershgorin_current"
 
     def __init__(self, model):
-        from .stable_step import free_dofs
-
         self.model = model
-        m3 = np.repeat(np.asarray(model.mass, dtype=np.float64), 3)
-        free = free_dofs(model)
-        self.d = np.zeros(3 * model.n_nodes)  # M^-1/2 on the free dofs, 0 elsewhere
-        self.d[free] = 1.0 / np.sqrt(m3[free])
+        self.d = _inverse_sqrt_mass(model)
 
     def row_sums(self, control, state=None) -> np.ndarray:
         """G (3 n_nodes,) [1/s^2]: d_i sum_j |K_ij| d_j of the elements' tangent at ``state``'s
