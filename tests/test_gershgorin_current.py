@@ -13,7 +13,7 @@ from tongue_fem.gershgorin import CurrentGershgorinBound, GershgorinBound
 from tongue_fem.simulation import Simulation
 from tongue_fem.stable_step import free_dofs
 
-from test_gershgorin_stable_step import PAPER_DAMPING, box
+from test_gershgorin_stable_step import PAPER_DAMPING, box, dense_A
 
 
 def stretched(model, factor):
@@ -22,14 +22,6 @@ def stretched(model, factor):
     X = model.X
     c = X.mean(axis=0)
     return c + (X - c) * np.array([factor, factor ** -0.5, factor ** -0.5])
-
-
-def dense_A(model, x, ctrl):
-    """M^-1/2 K(x, s) M^-1/2 on the free dofs (dense), K the elements' tangent."""
-    K = model.element_tangent(x, ctrl).toarray()
-    free = free_dofs(model)
-    d = 1.0 / np.sqrt(np.repeat(model.mass, 3)[free])
-    return d[:, None] * K[np.ix_(free, free)] * d[None, :]
 
 
 def test_row_sums_are_those_of_the_assembled_tangent_at_the_state():

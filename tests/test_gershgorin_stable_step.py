@@ -27,15 +27,21 @@ def box(bound="gershgorin", divisions=(6, 4, 4), distortion=0.45, **mesh):
             "output": {"every": 0.01, "contour": False}}
 
 
+def dense_A(model, x, ctrl):
+    """M^-1/2 K(x, s) M^-1/2 on the free dofs (dense), K the elements' tangent at positions x
+    (n_nodes, 3) [m] with the cells' scales of ``ctrl``."""
+    K = model.element_tangent(x, ctrl).toarray()
+    free = free_dofs(model)
+    d = 1.0 / np.sqrt(np.repeat(model.mass, 3)[free])
+    return d[:, None] * K[np.ix_(free, free)] * d[None, :]
+
+
 def true_omega(model, scale):
     """sqrt of the largest eigenvalue of M^-1/2 K(s) M^-1/2 on the free dofs (dense), K(s) the
     elements' tangent at the reference state with the cells' scales s; and that control."""
     ctrl = model.passive_control()
     ctrl.element_scale[:] = scale
-    K = model.element_tangent(model.X, ctrl).toarray()
-    free = free_dofs(model)
-    d = 1.0 / np.sqrt(np.repeat(model.mass, 3)[free])
-    A = d[:, None] * K[np.ix_(free, free)] * d[None, :]
+    A = dense_A(model, model.X, ctrl)
     return float(np.sqrt(np.linalg.eigvalsh(0.5 * (A + A.T))[-1])), ctrl
 
 
