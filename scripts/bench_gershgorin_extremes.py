@@ -29,6 +29,7 @@ scripts/results/bench_gershgorin_extremes.json (``--out``).
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib.util
 import json
 import os
@@ -60,7 +61,9 @@ HARD = (
 )
 
 
+@functools.cache
 def _highest_frequency():
+    """bench_stable_step_bound.highest_frequency (Lanczos, the calibration's eigenvalue), loaded once."""
     spec = importlib.util.spec_from_file_location("bench_stable_step_bound", ROOT / "scripts" / "bench_stable_step_bound.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -68,7 +71,11 @@ def _highest_frequency():
 
 
 def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, icp: str, bound: str = "gershgorin") -> dict:
-    """One scene with ``bound`` ("gershgorin" or "element"), the ratios at ``marks`` [s]."""
+    """One scene with ``bound`` ("element", "gershgorin" or "gershgorin_current"), the ratios and the
+    Courant number at ``marks`` [s] (each row at the first step that reaches its mark). Their largest
+    values are given over every mark and over the marks after t = 0: every ICP case starts from the
+    same state, so a t = 0 mark sets the same largest value in each (0.711 and 0.640 with the
+    Gershgorin bound) and says nothing of the scene."""
     from tongue_fem.build import build_model
     from tongue_fem.errors import SimulationError
     from tongue_fem.simulation import Simulation
@@ -87,7 +94,7 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
 
     def at_mark(sim, st):
         if todo and st.t >= todo[0] - 1e-12:
-            todo.pop(0)
+            mark = todo.pop(0)
             c = sim.control
             w_el = highest_frequency(m, m.element_tangent(st.x, c))
             w_all = highest_frequency(m, m.tangent(st, c))
@@ -95,7 +102,7 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
             w_used = (max_frequency(m, c, ss.factor, st) if bound == "element"  # what the step is taken from
                       else gershgorin_max_frequency(m, c, gb, st))[0]
             disp = float(((st.x - m.X) ** 2).sum(axis=1).max() ** 0.5)
-            rows.append({"t_s": st.t, "dt_s": sim.dt, "max_activation_scale": float(c.element_scale.max()),
+            rows.append({"mark_s": mark, "t_s": st.t, "dt_s": sim.dt, "max_activation_scale": float(c.element_scale.max()),
                          "max_displacement_m": disp, "true_elements_rad_s": w_el, "gershgorin_rad_s": w_g,
                          "ratio_elements": w_el / w_g, "true_whole_rad_s": w_all, "bound_in_use_rad_s": w_used,
                          "ratio_whole": w_all / w_used, "courant": w_all * sim.dt / 2.0})
@@ -119,8 +126,12 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
            "max_ratio_elements": max(r["ratio_elements"] for r in rows) if rows else None,
            "max_ratio_whole": max(r["ratio_whole"] for r in rows) if rows else None,
            "max_courant": max(r["courant"] for r in rows) if rows else None}
+    later = [r for r in rows if r["mark_s"] > 0.0]  # the t = 0 mark is taken after the first step
+    for key in ("ratio_elements", "ratio_whole", "courant"):
+        out[f"max_{key}_after_start"] = max(r[key] for r in later) if later else None
     print(f"{name} ({bound}): {status}, {sim.steps_taken} steps; largest ratio, elements {out['max_ratio_elements']:.3f}, "
-          f"whole {out['max_ratio_whole']:.3f}; largest Courant number {out['max_courant']:.3f}", flush=True)
+          f"whole {out['max_ratio_whole']:.3f}; largest Courant number {out['max_courant']:.3f}"
+          + (f" ({out['max_courant_after_start']:.3f} after the start)" if later else ""), flush=True)
     return out
 
 
@@ -186,7 +197,12 @@ def main() -> int:
                "G1_gershgorin_current_every_run_ok": all(r["status"] == "ok" for r in current),
                "G2_gershgorin_current_courant_at_most_1": all(r["max_courant"] is not None and r["max_courant"] <= 1.0
                                                              for r in current),
-               "status_by_bound": {f"{r['name']} / {r['bound']}": r["status"] for r in runs + compare}}
+               "status_by_bound": {f"{r['name']} / {r['bound']}": r["status"] for r in runs + compare},
+               # report only: the largest Courant number of each bound's runs, t = 0 marks left out
+               "largest_courant_after_start_by_bound": {
+                   bnd: max(r["max_courant_after_start"] for r in runs + compare
+                            if r["bound"] == bnd and r["max_courant_after_start"] is not None)
+                   for bnd in ("element", "gershgorin", "gershgorin_current")}}
     print("verdict:", verdict)
     res = {"bound": 'time.stable_step = "gershgorin", time.quality = "paper" (safety 0.9)',
            "icp": "$TONGUE_FEM_ICP_DIR", "runs": runs, "compare_bounds": compare, "verdict": verdict}
