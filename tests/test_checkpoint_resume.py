@@ -36,6 +36,9 @@ CASES = {
     # the opt-in Gershgorin stable-step bound (issue 16, round 13): its re-estimates keep no state
     "central_difference_gershgorin": (['time.integrator="central_difference"', 'time.stable_step="gershgorin"'],
                                       0.05, 0.0213),
+    # the current-state bound (round 15): its step follows the strain on the 0.9^k grid
+    "central_difference_gershgorin_current": (['time.integrator="central_difference"',
+                                              'time.stable_step="gershgorin_current"'], 0.05, 0.0213),
     "backward_euler": (['time.integrator="backward_euler"', "time.dt=0.005"], 0.05, 0.021),
     # the static integrator: a sequence of steady-state equilibria under fig5's shifted commands
     # with contact (its kept factorisation is rebuilt from its matrix on resume)
@@ -76,7 +79,7 @@ def assert_same_run(straight_dir, resumed_dir, a, b):
     for k in fa:
         np.testing.assert_array_equal(fa[k], fb[k], err_msg=k)
     sa, sb = read_summary(straight_dir), read_summary(resumed_dir)
-    for k in ("steps", "dt", "dt_min", "dt_limit", "simulated_time", "max_displacement_m", "final_displacement_m",
+    for k in ("steps", "dt", "dt_min", "dt_max", "dt_limit", "simulated_time", "max_displacement_m", "final_displacement_m",
               "energy", "muscles", "contact", "controller"):
         assert sa[k] == sb[k], k
 
@@ -387,3 +390,17 @@ def test_a_scene_whose_text_changed_but_not_its_keys_resumes_with_a_warning(tmp_
     res = run_scene(scene, output=tmp_path / "o", resume=True)
     assert res.status == "ok"
     assert any("every scene key has its checkpointed value" in w for w in read_summary(tmp_path / "o")["warnings"])
+
+
+def test_counters_of_a_checkpoint_without_dt_max_resume_with_the_largest_step_they_imply():
+    """A checkpoint written before the loop counted its largest step (dt_max) resumes: dt_max is
+    taken as the larger of its last and first steps, the most those counters tell."""
+    from tongue_fem.build import build_model
+    from tongue_fem.simulation import Simulation
+
+    b = build_model(BOX)
+    sim = Simulation(b.model, b.integrator, b.settings, duration=0.002)
+    sim.run()
+    counters = {k: v for k, v in sim.loop_counters().items() if k != "dt_max"}
+    resumed = Simulation(b.model, b.integrator, b.settings, state=sim.state, control=sim.control, counters=counters)
+    assert resumed.dt_max == max(sim.dt, sim.dt_initial) == sim.dt_max

@@ -16,7 +16,7 @@ from tongue_fem import build_model, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 CANTILEVER = ROOT / "scenes" / "box_cantilever.toml"
-SUMMARY_KEYS = {"status", "message", "steps", "dt", "simulated_time", "wall_time_s", "n_nodes", "n_elements",
+SUMMARY_KEYS = {"status", "message", "steps", "dt", "dt_min", "dt_max", "simulated_time", "wall_time_s", "n_nodes", "n_elements",
                 "mass_kg", "max_displacement_m", "final_displacement_m", "energy", "muscles", "contact", "scene"}
 
 
@@ -57,9 +57,9 @@ def test_run_writes_summary_history_contour(cantilever_run):
     assert s["n_elements"] == {"hex8": 16 * 4 * 4, "tet4": 0}
     assert s["mass_kg"] == pytest.approx(0.004, rel=1e-9)                   # 4 cm x 1 cm x 1 cm of water
     assert s["simulated_time"] == pytest.approx(cfg["scene"]["duration"])
-    # the last step is shortened to land on the duration
-    assert (s["steps"] - 1) * s["dt_min"] < s["simulated_time"] <= s["steps"] * s["dt"] * (1 + 1e-12)
-    assert 0 < s["dt"] <= s["dt_limit"]
+    # the last step is shortened to land on the duration; the full steps are within [dt_min, dt_max]
+    assert (s["steps"] - 1) * s["dt_min"] < s["simulated_time"] <= s["steps"] * s["dt_max"] * (1 + 1e-12)
+    assert 0 < s["dt_min"] <= s["dt"] <= s["dt_max"] and s["dt"] <= s["dt_limit"]
     assert s["wall_time_s"] > 0
     assert 0 < s["final_displacement_m"] <= s["max_displacement_m"] < 1e-3   # m: sub-millimetre
     assert {"kinetic", "strain", "gravity"} <= set(s["energy"])

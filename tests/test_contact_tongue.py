@@ -24,8 +24,11 @@ def push_up_scene(source, duration, resolution="coarse") -> dict:
     }
 
 
-def _push_up(source, duration, resolution="coarse"):
-    res = run_scene(push_up_scene(source, duration, resolution), write=False)
+def _push_up(source, duration, resolution="coarse", time=None):
+    scene = push_up_scene(source, duration, resolution)
+    if time:
+        scene["time"] = dict(time)
+    res = run_scene(scene, write=False)
     assert res.status == "ok", res.message
     return res
 
@@ -38,7 +41,8 @@ def _gaps(res, pair):
 
 
 def test_builtin_tongue_pressed_on_the_palate_holds_ftoln():
-    res = _push_up("builtin:tongue", 0.5)
+    # the element bound's step, named: the 5 % margin below is that step's (see the comment below)
+    res = _push_up("builtin:tongue", 0.5, time={"stable_step": "element"})
     s = res.summary["contact"]
     # the dorsum reaches the hard palate and is held there
     assert s["hard_palate"]["final_force_N"] > 0.05

@@ -105,9 +105,12 @@ def test_nearly_incompressible_K_over_mu_1e4_runs_at_small_auto_step(tmp_path, f
 
 # --------------------------------------------------------------------------- step at the limit
 def test_dt_at_0p99_of_the_limit_runs(tmp_path):
+    # the element bound, named: its limit does not move as the box sags, where a fixed dt at 0.99 of
+    # stable_step = "gershgorin_current"'s initial limit is refused once the strain lowers it
     sc = box()
+    sc["time"] = {"stable_step": "element"}
     lim = limit_of(sc)
-    sc["time"] = {"dt": 0.99 * lim}
+    sc["time"]["dt"] = 0.99 * lim
     duration = 300 * 0.99 * lim
     sc["output"]["every"] = duration / 5
     res = run(sc, tmp_path, duration)

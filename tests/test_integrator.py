@@ -107,7 +107,9 @@ def test_run_at_0p9_of_limit_is_stable_for_1e4_steps():
 
 def test_paper_beta_implicit_is_stable_at_undamped_step_where_explicit_is_not():
     damping = {"alpha": 10.0, "beta": 0.7, "beta_treatment": "implicit"}
-    b = _box((0.02, 0.005, 0.005), (4, 1, 1), damping=damping, extra={"gravity": {}})
+    # the element bound (named: the limit is compared with its 2 / w below)
+    element = {"gravity": {}, "time": {"stable_step": "element"}}
+    b = _box((0.02, 0.005, 0.005), (4, 1, 1), damping=damping, extra=element)
     lim = b.integrator.stable_dt(b.model.passive_control())[0]
     # the implicit treatment keeps the undamped limit 2 / w_max
     w, _, _ = max_frequency(b.model, b.model.passive_control(), b.integrator.stable_step.factor)
@@ -120,7 +122,7 @@ def test_paper_beta_implicit_is_stable_at_undamped_step_where_explicit_is_not():
     assert e["kinetic"] < 1e-3 * e["strain"]
     # the explicit treatment at the same step diverges and is caught
     damping["beta_treatment"] = "explicit"
-    be = _box((0.02, 0.005, 0.005), (4, 1, 1), damping=damping, extra={"gravity": {}})
+    be = _box((0.02, 0.005, 0.005), (4, 1, 1), damping=damping, extra=element)
     lim_e = be.integrator.stable_dt(be.model.passive_control())[0]
     assert lim_e < 0.05 * lim  # the damped explicit limit is far smaller
     sim = Simulation(be.model, be.integrator, duration=2000 * 0.9 * lim, dt=0.9 * lim, allow_unstable=True,

@@ -78,10 +78,13 @@ def test_callback_returning_false_stops_ok(tmp_path):
 
 
 def test_unstable_step_stops_with_status_unstable(tmp_path):
-    limit = info(SMALL_BOX)["stable_dt_s"]
+    # the element bound, named: 1.5x its calibrated limit is past the true one (1.5x a strict
+    # bound, such as stable_step = "gershgorin_current", need not be)
     scene = json.loads(json.dumps(SMALL_BOX))
+    scene.setdefault("time", {})["stable_step"] = "element"
+    limit = info(scene)["stable_dt_s"]
     scene["gravity"]["acceleration"] = 1.0      # a small load: the instability, not the load, ends the run
-    scene["time"] = {"dt": 1.5 * limit, "allow_unstable": True, "check_every": 1}
+    scene["time"] = {"dt": 1.5 * limit, "allow_unstable": True, "check_every": 1, "stable_step": "element"}
     res = run_scene(scene, output=tmp_path)
     s, H = _read(tmp_path)
     assert res.status == s["status"] == "unstable", s["message"]

@@ -129,7 +129,10 @@ def test_compression_energy_bounds_quasistatic_growth_and_balance():
 
 
 def test_auto_dt_default_safety_is_stable_on_thin_beam():
-    cfg = load_scene(SCENES / "box_free_vibration.toml", ["time.safety=0.9", "scene.duration=0.03"])
+    # the element bound, named: the calibration below is its own (a strict bound follows the
+    # state, so its step moves on the 0.9^k grid and dt = 0.9 x the last limit need not hold)
+    cfg = load_scene(SCENES / "box_free_vibration.toml",
+                     ["time.safety=0.9", "scene.duration=0.03", 'time.stable_step="element"'])
     res = run_scene(cfg, write=False)
     # was unstable while the stable step was the element bound 2 c_d / L alone (before the
     # spectrum calibration): a two-cell-thick beam has modes above it

@@ -109,7 +109,7 @@ def summarize(built: Built, sim: Simulation | None, status: str, message: str, w
         if k.startswith("energy_") and k != "energy_time" and len(v):
             energy[k[7:]] = float(v[-1])
     out.update({
-        "steps": sim.steps_taken, "dt": sim.dt, "dt_min": sim.dt_min, "dt_limit": sim.dt_limit,
+        "steps": sim.steps_taken, "dt": sim.dt, "dt_min": sim.dt_min, "dt_max": sim.dt_max, "dt_limit": sim.dt_limit,
         "dt_limit_set_by": sim.dt_set_by,
         "simulated_time": st.t,
         "max_displacement_m": max(sim.max_displacement, float(disp.max()) if np.isfinite(disp).all() else np.nan),

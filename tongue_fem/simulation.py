@@ -97,7 +97,8 @@ class Simulation:
 
     #: what the loop accumulates besides the State, the Control and the run memory (a checkpoint
     #: keeps these; a new counter of the loop belongs here)
-    LOOP_COUNTERS = ("dt", "dt_limit", "dt_source", "dt_index", "dt_min", "dt_initial", "auto_dt", "reestimate_every",
+    LOOP_COUNTERS = ("dt", "dt_limit", "dt_source", "dt_index", "dt_min", "dt_max", "dt_initial", "auto_dt",
+                     "reestimate_every",
                      "_scale_estimated", "steps_taken", "wall_time", "max_displacement", "energy_scale",
                      "_initial_energy", "_flips", "_next_frame", "history")
 
@@ -120,6 +121,8 @@ class Simulation:
         if self.resumed:  # a run continued from a checkpoint: its state, control and counters as they were
             if state is None or control is None or state.memory is None:
                 raise ValueError("a run resumed from counters needs its state (with its run memory) and control")
+            if "dt_max" not in counters:  # a checkpoint written before dt_max was counted
+                counters = dict(counters, dt_max=max(counters["dt"], counters["dt_initial"]))
             for k in self.LOOP_COUNTERS:
                 setattr(self, k, counters[k])
             return
@@ -158,7 +161,7 @@ class Simulation:
         self.energy_scale = 0.0
         self._initial_energy = 0.0   # [J] the initial state's own kinetic + strain energy
         self._flips = 0              # consecutive checks with velocities reversing every step
-        self.dt_min = self.dt
+        self.dt_min = self.dt_max = self.dt   # [s] the smallest and largest full step taken
         self.dt_initial = self.dt
         self._next_frame = 0.0
         self.stopped_by_callback = False
@@ -331,6 +334,7 @@ class Simulation:
             if grid < self.dt or grid >= self.dt / 0.81:
                 self.dt = grid
                 self.dt_min = min(self.dt_min, grid)
+                self.dt_max = max(self.dt_max, grid)
         elif self.dt > lim and not self.allow_unstable and src != "implicit":
             st = self.state
             raise SimulationError(
