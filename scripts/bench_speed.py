@@ -20,9 +20,9 @@ package (e.g. ``git archive <commit> | tar -x -C DIR``) interleaved with this on
 the table gives the minimum over ``--repeats`` and the median beside it (JSON: every repeat). Threads: 1 = NUMBA_NUM_THREADS=1 and
 OMP/OPENBLAS/MKL_NUM_THREADS=1; 2 = two of each and TONGUE_FEM_PARALLEL=1 (threaded element loops).
 ``--solvers`` compares the sparse solvers on the damping operator and the Newton matrix. The
-``paper_gershgorin`` phase (not among the defaults) is the paper loop with ``time.stable_step =
-"gershgorin"``, an opt-in bound that changes the numbers (a ``--vs`` checkout without the key gives
-no figure for it).
+``paper_gershgorin`` and ``paper_gershgorin_current`` phases (not among the defaults) are the paper
+loop with ``time.stable_step = "gershgorin"`` or ``"gershgorin_current"``, opt-in bounds that change
+the numbers (a ``--vs`` checkout without the key gives no figure for it).
 
     python scripts/bench_speed.py [--vs DIR] [--repeats 3] [--threads 1 2] [--solvers]
 
@@ -58,6 +58,9 @@ TARGETS = {"preview_loop_s_per_s": 0.5, "preview_process_s": 2.5, "paper_loop_s_
 #: the ``paper_gershgorin`` phase's override: the elements' Gershgorin stable-step bound (opt-in;
 #: other numbers than the default element bound's, scripts/bench_stable_step_bound.py --gershgorin)
 GERSHGORIN = 'time.stable_step="gershgorin"'
+#: the ``paper_gershgorin_current`` phase's: the same theorem on the assembled tangent at the current
+#: state (round 15; the bound a switch of the default would take, docs/SPEED.md)
+GERSHGORIN_CURRENT = 'time.stable_step="gershgorin_current"'
 
 
 def icp_dir() -> str:
@@ -295,6 +298,7 @@ def main(argv=None) -> int:
     if a.child:
         res = {"preview": lambda: child_loop("preview", 1.0), "paper": lambda: child_loop("paper", a.paper_duration),
                "paper_gershgorin": lambda: child_loop("paper", a.paper_duration, [GERSHGORIN]),
+               "paper_gershgorin_current": lambda: child_loop("paper", a.paper_duration, [GERSHGORIN_CURRENT]),
                "process": child_process, "static": static_seconds}[a.child]()
         print(json.dumps(res, default=float))
         return 0
@@ -312,15 +316,18 @@ def main(argv=None) -> int:
                     print(f"[{rep + 1}/{a.repeats}] {phase:8s} {threads} thr {label:6s} "
                           f"{json.dumps({k: v for k, v in r.items() if not isinstance(v, dict)}, default=float)[:160]}",
                           flush=True)
-    key = {"preview": "loop_s_per_s", "paper": "loop_s_per_s", "paper_gershgorin": "loop_s_per_s", "process": "process_s",
-           "static": "static_s"}
+    key = {"preview": "loop_s_per_s", "paper": "loop_s_per_s", "paper_gershgorin": "loop_s_per_s",
+           "paper_gershgorin_current": "loop_s_per_s", "process": "process_s", "static": "static_s"}
     cpu_key = {"preview": "loop_cpu_s_per_s", "paper": "loop_cpu_s_per_s", "paper_gershgorin": "loop_cpu_s_per_s",
+               "paper_gershgorin_current": "loop_cpu_s_per_s",
                "process": "process_cpu_s", "static": "static_cpu_s"}
     target = {"preview": TARGETS["preview_loop_s_per_s"], "paper": TARGETS["paper_loop_s_per_s"],
-              "paper_gershgorin": TARGETS["paper_loop_s_per_s"], "process": TARGETS["preview_process_s"],
+              "paper_gershgorin": TARGETS["paper_loop_s_per_s"],
+              "paper_gershgorin_current": TARGETS["paper_loop_s_per_s"], "process": TARGETS["preview_process_s"],
               "static": TARGETS["static_s"]}
     what = {"preview": "preview step loop [s per simulated s]", "paper": "paper step loop [s per simulated s]",
             "paper_gershgorin": "paper loop, stable_step = gershgorin [s/s]",
+            "paper_gershgorin_current": "paper loop, stable_step = gershgorin_current [s/s]",
             "process": "tongue-sim run, preview 1 s [s wall]", "static": "static equilibrium [s]"}
     figures = []  # (phase, key, CPU key, what): the static phase gives its second solve a row too
     for phase in a.phases:
