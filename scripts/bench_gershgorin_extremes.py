@@ -25,6 +25,7 @@ scripts/results/bench_gershgorin_extremes.json (``--out``).
 
     python scripts/bench_gershgorin_extremes.py [--icp DIR] [--out FILE]
     python scripts/bench_gershgorin_extremes.py --cause   # then: the strong case's contact-cadence runs
+    python scripts/bench_gershgorin_extremes.py --relaxation   # the strong case with al_relaxation < 1 (round 16)
 """
 from __future__ import annotations
 
@@ -156,20 +157,76 @@ def contact_cadence(icp: str) -> dict:
     return {"case": name, "duration_s": 0.8, "runs": rows}
 
 
+def relaxation_cure(icp: str, dts=(2.49e-5, 4.51e-5), relaxations=(1.0, 0.5, 0.25, 0.1), duration=0.8) -> dict:
+    """Round 16: does an under-relaxed multiplier update, lambda <- lambda + r (p - lambda)
+    (``[contact] al_relaxation = r``), cure the strong case's instability with the paper scenes'
+    ``pressing`` updates, at the element bound's and gershgorin_current's steps? Thresholds written
+    before the runs: R1, some r in {0.5, 0.25, 0.1} runs ok to 0.8 s at both steps; R2, at the
+    largest such r the palate push-up test scene (tests/test_contact_tongue.py, the built-in
+    tongue, the element step) keeps its largest penetration <= 1.05 FTOLN on every pair."""
+    import sys
+
+    from tongue_fem.run import run_scene
+
+    name, scene, _, extra, _ = CASES[2]
+    rows = []
+    for dt in dts:
+        for r_ in relaxations:
+            ov = [f"mesh.source={json.dumps(f'icp:{icp}')}", 'time.quality="paper"', f"time.dt={dt!r}",
+                  "time.allow_unstable=true", 'contact.al_update="pressing"', f"contact.al_relaxation={r_!r}",
+                  "output.contour=false"] + list(extra)
+            res = run_scene(str(SCENES / scene), duration=duration, overrides=ov, write=False)
+            c = res.summary.get("contact") or {}
+            rows.append({"dt_s": dt, "al_relaxation": r_, "status": res.status,
+                         "t_end_s": res.summary.get("simulated_time"), "message": res.message[:200],
+                         "max_penetration_m": {k: v.get("max_penetration_m") for k, v in c.items()},
+                         "final_penetration_m": {k: v.get("final_penetration_m") for k, v in c.items()}})
+            print(f"  dt {dt * 1e6:5.1f} us, al_relaxation {r_:4.2f}: {res.status} at {rows[-1]['t_end_s']:.3f} s",
+                  flush=True)
+    cured = [r_ for r_ in relaxations if r_ < 1.0
+             and all(x["status"] == "ok" for x in rows if x["al_relaxation"] == r_)]
+    r1 = bool(cured)
+    push = None
+    if r1:
+        sys.path.insert(0, str(ROOT / "tests"))
+        from test_contact_tongue import FTOLN, push_up_scene
+
+        sc = push_up_scene("builtin:tongue", 0.5)
+        sc["contact"]["al_relaxation"] = max(cured)
+        sc["time"] = {"stable_step": "element"}
+        res = run_scene(sc, write=False)
+        c = res.summary["contact"]
+        ratio = {k: c[k]["max_penetration_m"] / t for k, t in FTOLN.items()}
+        push = {"al_relaxation": max(cured), "status": res.status, "max_penetration_over_ftoln": ratio,
+                "final_penetration_over_ftoln": {k: c[k]["final_penetration_m"] / t for k, t in FTOLN.items()}}
+        print(f"  push-up scene at al_relaxation {max(cured)}: {res.status}, largest penetration / FTOLN "
+              f"{max(ratio.values()):.4f}", flush=True)
+    r2 = bool(push and push["status"] == "ok" and max(push["max_penetration_over_ftoln"].values()) <= 1.05)
+    return {"case": name, "duration_s": duration, "al_update": "pressing", "runs": rows, "cured_by": cured,
+            "push_up_at_largest_cure": push, "R1_met": r1, "R2_met": r2,
+            "thresholds": "written before the runs (round 16): R1 some r in {0.5, 0.25, 0.1} ok to 0.8 s at both "
+                          "steps; R2 at the largest such r the push-up scene's largest penetration <= 1.05 FTOLN"}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--icp", default=None, help="the ICP geometry directory (default: TONGUE_FEM_ICP_DIR or the reference copy)")
     ap.add_argument("--out", default=str(ROOT / "scripts" / "results" / "bench_gershgorin_extremes.json"))
     ap.add_argument("--cause", action="store_true", help="only the strong case's contact-cadence runs, added to --out")
+    ap.add_argument("--relaxation", action="store_true",
+                    help="only the strong case with under-relaxed multiplier updates (round 16), added to --out")
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     if not (icp / "tongue.elem").is_file():
         print("this study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
         return 1
-    if a.cause:
+    if a.cause or a.relaxation:
         out = Path(a.out)
         res = json.loads(out.read_text())
-        res["strong_case_contact_cadence"] = contact_cadence(str(icp))
+        if a.cause:
+            res["strong_case_contact_cadence"] = contact_cadence(str(icp))
+        if a.relaxation:
+            res["strong_case_relaxation"] = relaxation_cure(str(icp))
         out.write_text(json.dumps(res, indent=1) + "\n")
         print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
         return 0

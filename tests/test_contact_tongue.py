@@ -75,3 +75,21 @@ def test_icp_tongue_pressed_on_the_palate_holds_ftoln(icp_dir):
     assert s["soft_palate"]["final_penetration_m"] < 0.9 * init
     g = _gaps(res, "soft_palate")
     assert np.nanmin(np.where(np.isfinite(g), g, np.inf)) >= -init
+
+
+def test_al_relaxation_reaches_the_contact_and_is_checked():
+    """[contact] al_relaxation (round 16 of issue 16): the scene's value is the component's; outside
+    (0, 1] the scene is refused naming the key. The default, 1, is the textbook lambda <- p."""
+    import pytest
+
+    from tongue_fem.build import build_model
+    from tongue_fem.scene import SceneError
+
+    scene = push_up_scene("builtin:tongue", 0.01)
+    assert [c for c in build_model(scene).model.components if c.name == "contact"][0].al_relaxation == 1.0
+    scene["contact"]["al_relaxation"] = 0.3
+    assert [c for c in build_model(scene).model.components if c.name == "contact"][0].al_relaxation == 0.3
+    for bad in (0.0, 1.5):
+        scene["contact"]["al_relaxation"] = bad
+        with pytest.raises(SceneError, match="al_relaxation"):
+            build_model(scene)

@@ -57,6 +57,8 @@ def test_saturated_step_instability_is_caught():
     r = run_scene("scenes/paper/fig2_c112.toml", duration=0.5, overrides=ov, write=False)
     assert r.status == "unstable", r.message
     assert "velocity reversal" in r.message and "step" in r.message
+    # the stop names the nodes that carry it; this scene has no contact to blame
+    assert "The reversal is carried by nodes" in r.message and "contact" not in r.message
     # the automatic step (within the bound) runs the same scene cleanly
     ok = run_scene("scenes/paper/fig2_c112.toml", duration=0.3, overrides=ov[:1] + ov[3:], write=False)
     assert ok.status == "ok", ok.message

@@ -110,6 +110,9 @@ SECTIONS: dict = {
             "(every step while penetrating: winds up on slow tissue) | off (pure penalty)",
             choices=("quasi_static", "pressing", "always", "off")),
         Key("gate", "float", 0.5, "", "quasi_static updates: calm means normal motion amplitude < gate x FTOLN", gt=0.0),
+        Key("al_relaxation", "float", 1.0, "", "multiplier update lambda <- lambda + r (p - lambda): r = 1 the textbook "
+            "lambda <- p; below 1 each update is a fraction of it (a smaller integral gain on a contact mode)",
+            gt=0.0, max=1.0),
         Key("initial_penetration", "str", "keep", doc="contact nodes inside their target at the reference "
             "positions: keep (they start penetrating: a contact load at t = 0) | adjust (ANSYS' \"adjust to touch\": "
             "moved onto the target's closest point before the model is built, fiber and spring rest lengths "

@@ -19,6 +19,7 @@ import numpy as np
 
 from ._sums import _max_distance, _max_ratio
 from .errors import SimulationError
+from .reversal import reversal_carriers
 
 
 @dataclass
@@ -275,7 +276,7 @@ class Simulation:
                 self.steps_taken += 1
                 n = s1.step
                 if self.check_every and n % self.check_every == 0:
-                    self._check(s1, integ)
+                    self._check(s1, integ, previous=s0)
                 s0, s1 = s1, s0
                 self.state = s0
                 recorded = s0.t >= self._next_frame - eps or s0.t >= t_end - eps
@@ -349,7 +350,7 @@ class Simulation:
         ss = getattr(self.integrator, "stable_step", None)
         return ", or by the strain" if getattr(ss, "bound", None) == "gershgorin_current" else ""
 
-    def _check(self, s, integ) -> None:
+    def _check(self, s, integ, previous=None) -> None:
         m = self.model
         J, e = m.min_jacobian(s.x)
         if not J > 0:
@@ -385,7 +386,8 @@ class Simulation:
                     raise SimulationError(
                         f"step-to-step velocity reversal at step {s.step}, t = {s.t:.6g} s: the velocities have "
                         f"flipped sign every step for {self._flips} checks in a row (a period-2 numerical "
-                        f"oscillation); dt = {self.dt:.3g} s is unstable for this model", status="unstable",
+                        f"oscillation); dt = {self.dt:.3g} s is unstable for this model"
+                        + ("" if previous is None else reversal_carriers(m, previous.v, s.v)), status="unstable",
                         step=s.step, time=s.t)
             else:
                 self._flips = 0

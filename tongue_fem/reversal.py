@@ -1,0 +1,50 @@
+"""Which nodes carry a step-to-step velocity reversal (the health check's period-2 stop).
+
+The check (:meth:`~tongue_fem.simulation.Simulation._check`) stops a central-difference run whose
+v(n-1/2) . M v(n+1/2) has stayed negative: the velocities flip sign every step. That is either the
+whole mesh past its stable step or a few nodes chattering, e.g. contact nodes at the edge of a
+target while the rest of the tongue has come to rest (issue 16, round 16: two soft-palate nodes
+of the ICP tongue under strong commands, ~1 um at ~0.05 m/s, steady for 70 ms before the stop). The
+stop's message says which, so that the user does not shorten a step that is not the cause.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3) -> str:
+    """A clause naming the nodes whose reversal dominates, for the stop's message.
+
+    Parameters
+    ----------
+    model : Model with ``mass`` (n_nodes,) [kg] and ``components`` (a ``contact`` component's
+        ``pairs`` name their nodes)
+    v_previous, v_new : (n_nodes, 3) float64 [m/s], v(n-1/2) and v(n+1/2)
+    top : how many nodes to name
+
+    Returns
+    -------
+    str : a sentence to append, e.g. ". The reversal is carried by nodes 821, 408 (93 % of it), contact
+        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure", or ". It is
+        spread over the mesh (nodes ... carry 4 % of it)", or "" when no node reverses.
+    """
+    e = np.asarray(model.mass) * np.einsum("ij,ij->i", v_previous, v_new)   # [J] x 2 per node
+    neg = np.minimum(e, 0.0)
+    total = float(neg.sum())
+    if not total < 0.0:
+        return ""
+    order = np.argsort(neg, kind="stable")[:top]
+    order = order[neg[order] < 0.0]
+    share = float(neg[order].sum()) / total
+    names = ", ".join(str(int(i)) for i in order)
+    pairs = []
+    for c in getattr(model, "components", ()):
+        if c.name == "contact":
+            for p in c.pairs:
+                if np.isin(order, p.nodes).any():
+                    pairs.append(p.name)
+    if share < 0.5:
+        return f". It is spread over the mesh (nodes {names} carry {100 * share:.0f} % of it)"
+    where = f", contact nodes of {', '.join(repr(n) for n in pairs)}: a contact chatter, which a smaller step " \
+        "may not cure" if pairs else ""
+    return f". The reversal is carried by nodes {names} ({100 * share:.0f} % of it){where}"
