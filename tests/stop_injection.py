@@ -20,18 +20,18 @@ def inject(kind: str) -> None:
 
     check = simulation.Simulation._check
     if kind == "error":
-        def failing(self, s, integ):
+        def failing(self, s, integ, **kw):
             if s.step == 300:
                 raise RuntimeError("injected failure inside step 300")
-            return check(self, s, integ)
+            return check(self, s, integ, **kw)
 
         simulation.Simulation._check = failing
     elif kind == "second_signal":
-        def signalled(self, s, integ):
+        def signalled(self, s, integ, **kw):
             if s.step == 300:
                 os.kill(os.getpid(), signal.SIGTERM)
                 os.kill(os.getpid(), signal.SIGTERM)
-            return check(self, s, integ)
+            return check(self, s, integ, **kw)
 
         simulation.Simulation._check = signalled
     elif kind == "full_disk":

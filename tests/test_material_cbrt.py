@@ -30,6 +30,17 @@ def _lanes_cbrt(J):
     return out
 
 
+@njit(cache=True)
+def _libm_cbrt(J):
+    """The C library's cbrt, element by element (numba lowers np.cbrt of a scalar to libm's cbrt,
+    which the kernels called before round 4). NumPy's own np.cbrt is not it since NumPy 2.4 (its
+    SIMD cbrt is correctly rounded at 99 % where libm's is at 56 %), so it is not the reference."""
+    out = np.empty_like(J)
+    for i in range(J.shape[0]):
+        out[i] = np.cbrt(J[i])
+    return out
+
+
 def _ulps(x, exact):
     return np.abs(x.astype(np.longdouble) - exact) / np.spacing(np.abs(x)).astype(np.longdouble)
 
@@ -43,7 +54,7 @@ def test_error_at_most_one_ulp_and_rounded_as_often_as_libm(sign):
     J = sign * np.random.default_rng(5).uniform(0.5, 2.0, 200_000)
     exact = np.cbrt(J.astype(np.longdouble))
     t = _lanes_cbrt(J)
-    libm = np.cbrt(J)
+    libm = _libm_cbrt(J)
     assert _ulps(t, exact).max() <= 1.0
     rounded = np.mean(t == exact.astype(np.float64))
     assert rounded >= np.mean(libm == exact.astype(np.float64))
@@ -53,7 +64,7 @@ def test_error_at_most_one_ulp_and_rounded_as_often_as_libm(sign):
 def test_outside_the_range_libm_bit_for_bit():
     J = np.array([0.0, -0.0, 1e-300, -1e-300, 0.49999, -0.3, 2.00001, 7.9, -1e6, 1e300, np.inf, -np.inf, np.nan])
     t = _lanes_cbrt(J)
-    ref = np.cbrt(J)
+    ref = _libm_cbrt(J)
     assert np.array_equal(t, ref, equal_nan=True)
     assert np.array_equal(np.signbit(t), np.signbit(ref))
 
