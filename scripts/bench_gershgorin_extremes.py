@@ -26,6 +26,7 @@ scripts/results/bench_gershgorin_extremes.json (``--out``).
     python scripts/bench_gershgorin_extremes.py [--icp DIR] [--out FILE]
     python scripts/bench_gershgorin_extremes.py --cause   # then: the strong case's contact-cadence runs
     python scripts/bench_gershgorin_extremes.py --relaxation   # the strong case with al_relaxation < 1 (round 16)
+    python scripts/bench_gershgorin_extremes.py --release   # the strong case with the contact's release (round 16)
 """
 from __future__ import annotations
 
@@ -136,7 +137,7 @@ def run_case(name: str, scene: str, duration: float, extra: list, marks: tuple, 
     return out
 
 
-def contact_cadence(icp: str) -> dict:
+def contact_cadence(icp: str, modes=("pressing", "quasi_static", "off"), more=()) -> dict:
     """The strong-commands case at fixed steps (the element bound's 24.9 us and gershgorin_current's
     45.1 us), 0.8 s, with the paper scenes' contact multipliers (updated every step while a node
     presses: ``al_update = "pressing"``), with the calm-gated ``"quasi_static"`` updates and with the
@@ -147,14 +148,36 @@ def contact_cadence(icp: str) -> dict:
     name, scene, _, extra, _ = CASES[2]
     rows = []
     for dt in (2.49e-5, 4.51e-5):
-        for al in ("pressing", "quasi_static", "off"):
+        for al in modes:
             ov = [f"mesh.source={json.dumps(f'icp:{icp}')}", 'time.quality="paper"', f"time.dt={dt!r}",
-                  "time.allow_unstable=true", f'contact.al_update="{al}"', "output.contour=false"] + list(extra)
+                  "time.allow_unstable=true", f'contact.al_update="{al}"', "output.contour=false"] + list(extra) + list(more)
             r = run_scene(str(SCENES / scene), duration=0.8, overrides=ov, write=False)
+            c = r.summary.get("contact") or {}
             rows.append({"dt_s": dt, "al_update": al, "status": r.status, "t_end_s": r.summary.get("simulated_time"),
-                         "message": r.message[:200]})
+                         "message": r.message[:200],
+                         "multiplier_releases": {k: v.get("multiplier_releases") for k, v in c.items()},
+                         "max_penetration_m": {k: v.get("max_penetration_m") for k, v in c.items()}})
             print(f"  dt {dt * 1e6:5.1f} us, al_update {al:8s}: {r.status} at {rows[-1]['t_end_s']:.3f} s", flush=True)
     return {"case": name, "duration_s": 0.8, "runs": rows}
+
+
+def release_cure(icp: str) -> dict:
+    """Round 16: the strong case's stop is a soft-palate chatter (tongue_fem/reversal.py names its
+    nodes): nodes 408 and 821 held lambda = 0.40 N at gap +1 mm, outside their target, with
+    k = 10.8 N/m, so p = lambda - k g > 0 pushed them from 1 mm away, along the normal of whichever
+    face was closest, which flipped every step. ``[contact] al_release = true`` (opt-in) releases
+    such a node (lambda = 0 once g > FTOLN). Threshold written before the runs: C1, the cadence runs
+    with ``pressing`` and ``quasi_static`` end ok to 0.8 s at both steps. Then (report) the 0.5 s
+    case of G1 again with ``gershgorin_current``, the run that went unstable at 0.47 s."""
+    cad = contact_cadence(icp, modes=("pressing", "quasi_static"), more=["contact.al_release=true"])
+    c1 = all(r["status"] == "ok" for r in cad["runs"])
+    name, scene, duration, extra, marks = CASES[2]
+    g1 = run_case(name, scene, duration, list(extra) + ["contact.al_release=true"], marks, icp=icp,
+                  bound="gershgorin_current")
+    return {"case": cad["case"], "duration_s": cad["duration_s"], "runs": cad["runs"], "C1_met": c1,
+            "g1_case_gershgorin_current": g1,
+            "thresholds": "written before the runs (round 16): C1 the pressing and quasi_static runs end ok "
+                          "to 0.8 s at 24.9 and 45.1 us"}
 
 
 def relaxation_cure(icp: str, dts=(2.49e-5, 4.51e-5), relaxations=(1.0, 0.5, 0.25, 0.1), duration=0.8) -> dict:
@@ -215,18 +238,22 @@ def main() -> int:
     ap.add_argument("--cause", action="store_true", help="only the strong case's contact-cadence runs, added to --out")
     ap.add_argument("--relaxation", action="store_true",
                     help="only the strong case with under-relaxed multiplier updates (round 16), added to --out")
+    ap.add_argument("--release", action="store_true",
+                    help="only the strong case with the contact's release of nodes held off their target (round 16), added to --out")
     a = ap.parse_args()
     icp = Path(a.icp or os.environ.get("TONGUE_FEM_ICP_DIR") or DEFAULT_ICP)
     if not (icp / "tongue.elem").is_file():
         print("this study needs the ICP model (--icp or TONGUE_FEM_ICP_DIR)")
         return 1
-    if a.cause or a.relaxation:
+    if a.cause or a.relaxation or a.release:
         out = Path(a.out)
         res = json.loads(out.read_text())
         if a.cause:
             res["strong_case_contact_cadence"] = contact_cadence(str(icp))
         if a.relaxation:
             res["strong_case_relaxation"] = relaxation_cure(str(icp))
+        if a.release:
+            res["strong_case_release"] = release_cure(str(icp))
         out.write_text(json.dumps(res, indent=1) + "\n")
         print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
         return 0

@@ -258,3 +258,56 @@ def test_max_frequency_and_tangent_fd():
         Kfd[:, j] = -(force(xp.reshape(3, 3)) - force(xm.reshape(3, 3))) / (2 * h)
     assert np.linalg.norm(f0) > 0
     assert np.allclose(Kc, Kfd, rtol=1e-4, atol=1e-3 * np.abs(Kfd).max())
+
+
+# --------------------------------------------------------------------------- (g) release
+@pytest.mark.parametrize("friction", [0.0, 0.3])   # the kernel's path and the NumPy path
+@pytest.mark.parametrize("mode", ["always", "pressing", "quasi_static"])
+def test_a_node_held_off_its_target_by_more_than_ftoln_is_released(mode, friction):
+    """Three nodes over a plane, each with a multiplier of 0.4 N and k = 10 N/m (p = lambda - k g > 0
+    until g = 40 mm): node 0 at g = 1 mm (> FTOLN = 0.2 mm, outside its target) is released
+    (lambda = 0, no force, its -p^2/2k in the multiplier energy); node 1 at g = 0.1 mm (within FTOLN)
+    and node 2 under the plane keep pressing. With ``"off"`` (bookkeeping only) or without
+    ``al_release`` (the default) nothing is released."""
+    ftoln, k, lam0 = 2e-4, 10.0, 0.4
+    x = np.array([[0.0, 0.0, 1e-3], [0.01, 0.0, 1e-4], [0.02, 0.0, -1e-5]])
+    model = SimpleNamespace(mass=np.full(3, 1e-5), blocks=[], mesh=None)
+    results = {}
+    for m, release in ((mode, True), ("off", True), ("default", False)):
+        c = Contact([ContactPair("floor", [0, 1, 2], Plane((0, 0, 0), (0, 0, 1)), ftoln=ftoln, stiffness=k,
+                                 friction=friction)], al_update=mode if m == "default" else m, al_release=release)
+        state = SimpleNamespace(t=0.0, x=x.copy(), v=np.zeros((3, 3)), step=0,
+                                memory=RunMemory.for_parts(model, [c]))
+        st = state.memory.components["contact"].pairs[0]
+        st.lam[:] = lam0
+        c.after_step(model, state)
+        f = np.zeros((3, 3))
+        c.add_forces(model, state, None, f)
+        results[m] = (st.lam.copy(), f, c.summary(state.memory)["floor"])
+    lam, f, s = results[mode]
+    assert lam[0] == 0.0 and f[0, 2] == 0.0 and s["multiplier_releases"] == 1
+    assert lam[1] > 0.0 and f[1, 2] == pytest.approx(lam0 - k * 1e-4) and lam[2] > 0.0
+    p0 = lam0 - k * 1e-3
+    assert s["multiplier_energy_J"] == pytest.approx(-p0 ** 2 / (2 * k), rel=1e-12)
+    assert s["n_active"] == 2
+    lam, f, s = results["off"]
+    assert np.all(lam == lam0) and f[0, 2] == pytest.approx(lam0 - k * 1e-3) and s["multiplier_releases"] == 0
+    lam, f, s = results["default"]
+    assert lam[0] == lam0 and f[0, 2] == pytest.approx(lam0 - k * 1e-3) and s["multiplier_releases"] == 0
+
+
+def test_a_pair_memory_pickled_before_the_release_count_resumes_with_it_at_zero():
+    """A checkpoint of an earlier round holds 9 statistics; the release count (the 10th) starts at 0
+    and the others keep their values."""
+    import pickle
+
+    from tongue_fem.contact.pair import PairMemory
+
+    st = PairMemory(ContactPair("floor", [0, 1], Plane((0, 0, 0), (0, 0, 1)), stiffness=10.0))
+    st.n_updates, st.max_pen = 7, 1e-4
+    d = st.__dict__.copy()
+    d["stats"] = d["stats"][:9].copy()
+    old = PairMemory.__new__(PairMemory)
+    old.__setstate__(d)
+    back = pickle.loads(pickle.dumps(old))
+    assert back.n_released == 0 and back.n_updates == 7 and back.max_pen == 1e-4 and len(back.stats) == 10

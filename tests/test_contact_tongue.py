@@ -77,6 +77,23 @@ def test_icp_tongue_pressed_on_the_palate_holds_ftoln(icp_dir):
     assert np.nanmin(np.where(np.isfinite(g), g, np.inf)) >= -init
 
 
+def test_al_release_reaches_the_contact_and_defaults_to_off():
+    """[contact] al_release (round 16): false by default (the numbers of rounds 1-16), the scene's
+    value is the component's, and a value that is not a boolean is refused naming the key."""
+    import pytest
+
+    from tongue_fem.build import build_model
+    from tongue_fem.scene import SceneError
+
+    scene = push_up_scene("builtin:tongue", 0.01)
+    assert [c for c in build_model(scene).model.components if c.name == "contact"][0].al_release is False
+    scene["contact"]["al_release"] = True
+    assert [c for c in build_model(scene).model.components if c.name == "contact"][0].al_release is True
+    scene["contact"]["al_release"] = "yes"
+    with pytest.raises(SceneError, match="al_release"):
+        build_model(scene)
+
+
 def test_al_relaxation_reaches_the_contact_and_is_checked():
     """[contact] al_relaxation (round 16 of issue 16): the scene's value is the component's; outside
     (0, 1] the scene is refused naming the key. The default, 1, is the textbook lambda <- p."""

@@ -7,9 +7,9 @@ import numpy as np
 from tongue_fem.reversal import reversal_carriers
 
 
-def _model(n, contact_nodes=()):
+def _model(n, contact_nodes=(), al_release=False):
     pair = SimpleNamespace(name="soft_palate", nodes=np.asarray(contact_nodes, dtype=np.int64))
-    comps = [SimpleNamespace(name="contact", pairs=[pair])] if len(contact_nodes) else []
+    comps = [SimpleNamespace(name="contact", pairs=[pair], al_release=al_release)] if len(contact_nodes) else []
     return SimpleNamespace(mass=np.full(n, 1e-4), components=comps)
 
 
@@ -30,6 +30,9 @@ def test_two_chattering_contact_nodes_are_named_with_their_pair():
     assert msg.startswith(". The reversal is carried by nodes 8, 71")
     assert "(100 % of it)" in msg or "(99 % of it)" in msg
     assert "contact nodes of 'soft_palate'" in msg and "a smaller step may not cure" in msg
+    assert "al_release = true" in msg
+    msg = reversal_carriers(_model(100, contact_nodes=[8, 71, 3], al_release=True), v0, v1)
+    assert "a smaller step may not cure" in msg and "al_release" not in msg
 
 
 def test_chattering_nodes_off_any_contact_are_named_without_a_pair():

@@ -87,12 +87,12 @@ def test_axis0_and_row_norm_kernels_have_numpys_bits():
     assert np.isnan(_sums._max_distance(x, X))
 
 
-def _contact_case(mode, seed, n=120):
+def _contact_case(mode, seed, n=120, release=False):
     rng = np.random.default_rng(seed)
     nodes = rng.permutation(400)[:n]
     pair = ContactPair("p", nodes, Plane((0, 0, 0), (0, 0, 1)), ftoln=2e-4,
                        stiffness=rng.uniform(50.0, 500.0, n))
-    c = Contact([pair], al_update=mode, al_relaxation=0.7, gate=0.5)
+    c = Contact([pair], al_update=mode, al_relaxation=0.7, gate=0.5, al_release=release)
     mass = rng.uniform(0.0, 2e-4, 400)
     mass[nodes[:3]] = 0.0                                   # massless nodes (w = inf)
     model = SimpleNamespace(mass=mass)
@@ -114,10 +114,11 @@ def _contact_case(mode, seed, n=120):
     return c, model, state, mem, q
 
 
+@pytest.mark.parametrize("release", [False, True])
 @pytest.mark.parametrize("mode", ["off", "always", "quasi_static", "pressing"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_contact_kernels_equal_the_numpy_path(mode, seed):
-    c, model, state, mem, q = _contact_case(mode, seed)
+def test_contact_kernels_equal_the_numpy_path(mode, seed, release):
+    c, model, state, mem, q = _contact_case(mode, seed, release=release)
     pair = c.pairs[0]
     # forces
     f_k = np.zeros((400, 3))
@@ -139,10 +140,14 @@ def test_contact_kernels_equal_the_numpy_path(mode, seed):
         for name in ("lam", "vn_prev", "quiet"):
             np.testing.assert_array_equal(getattr(st, name), getattr(st_ref, name), err_msg=name)
         for name in ("update_energy", "n_updates", "ignored_deep", "n_active", "pen", "force", "max_pen",
-                     "max_force", "max_node_force", "t_prev"):
+                     "max_force", "max_node_force", "n_released", "t_prev"):
             assert getattr(st, name) == getattr(st_ref, name), name
     if mode == "always":
         assert n_k > 0
+    if release and mode != "off" and seed == 2:   # the release path is exercised: seed 2 releases a node
+        assert st.n_released > 0
+    if not release:
+        assert st.n_released == 0
 
 
 def test_lambda_controller_kernel_equals_the_numpy_update():

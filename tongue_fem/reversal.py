@@ -25,7 +25,8 @@ def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int
     Returns
     -------
     str : a sentence to append, e.g. ". The reversal is carried by nodes 821, 408 (93 % of it), contact
-        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure", or ". It is
+        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure" (and, without
+        ``al_release``, the key that releases such nodes), or ". It is
         spread over the mesh (nodes ... carry 4 % of it)", or "" when no node reverses.
     """
     e = np.asarray(model.mass) * np.einsum("ij,ij->i", v_previous, v_new)   # [J] x 2 per node
@@ -37,9 +38,10 @@ def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int
     order = order[neg[order] < 0.0]
     share = float(neg[order].sum()) / total
     names = ", ".join(str(int(i)) for i in order)
-    pairs = []
+    pairs, released = [], True
     for c in getattr(model, "components", ()):
         if c.name == "contact":
+            released = bool(getattr(c, "al_release", False))
             for p in c.pairs:
                 if np.isin(order, p.nodes).any():
                     pairs.append(p.name)
@@ -47,4 +49,6 @@ def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int
         return f". It is spread over the mesh (nodes {names} carry {100 * share:.0f} % of it)"
     where = f", contact nodes of {', '.join(repr(n) for n in pairs)}: a contact chatter, which a smaller step " \
         "may not cure" if pairs else ""
+    if pairs and not released:
+        where += " ([contact] al_release = true releases a node that a held multiplier pushes from outside its target)"
     return f". The reversal is carried by nodes {names} ({100 * share:.0f} % of it){where}"

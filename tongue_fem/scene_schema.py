@@ -113,6 +113,9 @@ SECTIONS: dict = {
         Key("al_relaxation", "float", 1.0, "", "multiplier update lambda <- lambda + r (p - lambda): r = 1 the textbook "
             "lambda <- p; below 1 each update is a fraction of it (a smaller integral gain on a contact mode)",
             gt=0.0, max=1.0),
+        Key("al_release", "bool", False, doc="release a node outside its target by more than FTOLN that a held "
+            "multiplier still pushes (lambda = 0; p = lambda - k g stays > 0 until g = lambda / k). Opt-in: false keeps "
+            "rounds 1-16's numbers; the ICP strong-commands case needs it (a soft-palate chatter otherwise)"),
         Key("initial_penetration", "str", "keep", doc="contact nodes inside their target at the reference "
             "positions: keep (they start penetrating: a contact load at t = 0) | adjust (ANSYS' \"adjust to touch\": "
             "moved onto the target's closest point before the model is built, fiber and spring rest lengths "

@@ -133,4 +133,5 @@ def contact(cfg, mesh, anatomy, fixed, targets=None):
         if len(nodes) == 0:
             raise SceneError(f"{src}: [contact] pairs: pair {name!r} has no free contact node (all are fixed)")
         pairs.append(C.ContactPair(name, nodes, target, fkn=fkn[i], ftoln=ftoln[i], friction=c["friction"]))
-    return C.Contact(pairs, al_update=c["al_update"], al_relaxation=c["al_relaxation"], gate=c["gate"])
+    return C.Contact(pairs, al_update=c["al_update"], al_relaxation=c["al_relaxation"], gate=c["gate"],
+                     al_release=c["al_release"])

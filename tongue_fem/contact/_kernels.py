@@ -73,13 +73,16 @@ def _normal_forces(gap, normal, status, lam, k, nodes, f):
 
 @njit(cache=True)
 def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev, has_t_prev, ftoln, gate,
-             relax, vn_prev, quiet, p, buf, stats):
+             relax, release, vn_prev, quiet, p, buf, stats):
     """The after-step multiplier update of a frictionless pair (Contact.augment; module docstring).
 
     Changes lam, vn_prev, quiet (k,) in place; p (k,) and buf (k,) are scratch (p ends as the
     normal force after the update). stats (in/out, float64): [update_energy, n_updates,
-    ignored_deep, n_active, pen, force, max_pen, max_force, max_node_force]. Returns the number
-    of nodes updated.
+    ignored_deep, n_active, pen, force, max_pen, max_force, max_node_force, n_released]. A node
+    outside its target by more than FTOLN that a held multiplier still pushes (g > ftoln, p > 0) is
+    released when ``release`` (al_release), in every mode but 0: lambda = 0, its -p^2/2k counted in
+    update_energy. Returns the
+    number of nodes updated.
     """
     n = nodes.shape[0]
     dtt = t - t_prev if has_t_prev else 0.0
@@ -87,6 +90,7 @@ def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev
     n_cand = 0
     n_on = 0
     n_deep = 0
+    n_rel = 0
     pen_max = -np.inf
     for i in range(n):
         act = status[i] == 1
@@ -125,6 +129,13 @@ def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev
             quiet[i] = 0.0
             n_upd += 1
             pi = p_new
+        elif release and mode != 0 and on and g > ftoln:
+            # released: outside the target by more than FTOLN, yet pushed by a held lambda
+            buf[n_cand] = -(pi ** 2) / (2.0 * k[i])
+            n_cand += 1
+            pi = 0.0
+            on = False
+            n_rel += 1
         if not on:
             lam[i] = 0.0
         vn_prev[i] = vn if on else 0.0
@@ -148,4 +159,5 @@ def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev
         if p[i] > pmax:
             pmax = p[i]
     stats[8] = max(stats[8], pmax if n else 0.0)
+    stats[9] += n_rel
     return n_upd

@@ -21,6 +21,15 @@ Augmented-Lagrangian update (``after_step``)
 At an accepted state, for nodes whose penetration -g exceeds FTOLN (absolute, per pair):
 lambda <- lambda + beta (p - lambda), beta = ``al_relaxation`` (1: the textbook lambda <- p).
 Nodes that separate (p = 0, i.e. gap > lambda / k, or leave the active region) get lambda = 0.
+A node that leaves its target keeps its multiplier until p reaches 0, at g = lambda / k: a push
+from outside the target. With ``al_release = True`` (opt-in) a node outside its target by more
+than FTOLN (g > FTOLN) while a held lambda still pushes it (p = lambda - k g > 0) is released
+(lambda = 0), in every mode but ``"off"``; its -p^2/2k is counted in the multiplier energy.
+Without it, two soft-palate nodes of the ICP tongue at strong commands held lambda = 0.40 N at
+gap +1 mm with k = 10.8 N/m (p > 0 until g = 37 mm), a push whose direction flipped with the
+closest face every step (a period-2 chatter that stops the run), and the built-in tongue's supine
+Figure 3 run at the paper preset ends with 3 soft-palate nodes pushed from 0.6-0.7 mm outside
+(0.27 N of the pair's 0.39 N).
 In explicit dynamics an update adds p_new^2/2k - p_old^2/2k of energy and, done at every step during
 an impact, acts as an undamped integral controller (unstable). The default ``al_update =
 "quasi_static"`` therefore updates a node only when its motion normal to the target is
@@ -76,6 +85,8 @@ class Contact(Component):
     al_update : "quasi_static" (default) | "always" | "off", when ``after_step`` updates the
         multipliers (module docstring)
     al_relaxation : float in (0, 1], beta of lambda <- lambda + beta (p - lambda)
+    al_release : bool, release nodes held off their target by more than FTOLN (module docstring;
+        default False: rounds 1-16's numbers)
     gate : float, quasi-static gate as a fraction of FTOLN
     follow_activation : bool, the element-based stiffness follows ``control.element_scale``
     conservative : bool or None. True: the forces derive from ``potential_energy`` (the stored
@@ -95,7 +106,7 @@ class Contact(Component):
     name = "contact"
 
     def __init__(self, pairs, al_update: str = "quasi_static", al_relaxation: float = 1.0, gate: float = 0.5,
-                 follow_activation: bool = True, conservative: bool | None = None):
+                 follow_activation: bool = True, conservative: bool | None = None, al_release: bool = False):
         self.pairs = list(pairs)
         names = [p.name for p in self.pairs]
         if len(set(names)) != len(names):
@@ -106,6 +117,7 @@ class Contact(Component):
             raise ValueError(f"al_relaxation must be in (0, 1], got {al_relaxation}")
         self.al_update = al_update
         self.al_relaxation = float(al_relaxation)
+        self.al_release = bool(al_release)
         self.gate = float(gate)
         self.follow_activation = bool(follow_activation)
         if conservative is None:
@@ -332,7 +344,7 @@ class Contact(Component):
         cnt = CK._augment(code, q.gap, q.normal, q.status, st.lam, k, pair.nodes, model.mass,
                           v if has_v else np.zeros((1, 3)), has_v, float(state.t),
                           float(st.t_prev) if st.t_prev is not None else 0.0, st.t_prev is not None, pair.ftoln,
-                          self.gate, self.al_relaxation, st.vn_prev, st.quiet, p, buf, st.stats)
+                          self.gate, self.al_relaxation, self.al_release, st.vn_prev, st.quiet, p, buf, st.stats)
         st.t_prev = state.t
         return int(cnt)
 
@@ -386,17 +398,27 @@ class Contact(Component):
             cand &= vn <= 0.0
         elif mode != "always":
             raise ValueError(f"mode must be 'always', 'pressing', 'quasi_static' or 'off', got {mode!r}")
-        if cand.any():
+        # release (al_release): a node outside its target by more than FTOLN (g > FTOLN) that a
+        # held lambda still pushes (p > 0) gets lambda = 0, in the updating modes (not "off": bookkeeping
+        # only, as a static solve's multiplier rounds use it); cand and rel never overlap
+        rel = on & (g > pair.ftoln) if self.al_release and mode != "off" else np.zeros(pair.n_nodes, bool)
+        if cand.any() or rel.any():
+            p = p.copy()
+            de = np.zeros(pair.n_nodes)
             lam_new = st.lam[cand] + self.al_relaxation * (p[cand] - st.lam[cand])
             p_new = np.maximum(0.0, lam_new + k[cand] * pen[cand])
-            st.update_energy += float(np.sum((p_new ** 2 - p[cand] ** 2) / (2.0 * k[cand])))
+            de[cand] = (p_new ** 2 - p[cand] ** 2) / (2.0 * k[cand])
+            de[rel] = -(p[rel] ** 2) / (2.0 * k[rel])
+            st.update_energy += float(np.sum(de[cand | rel]))
             st.lam[cand] = lam_new
             st.quiet[cand] = 0.0
             st.n_updates += int(cand.sum())
             total += int(cand.sum())
-            p = p.copy()
             p[cand] = p_new
-        # separation: reset
+            p[rel] = 0.0
+            on = on & ~rel
+            st.n_released += int(rel.sum())
+        # separation (p = 0) and release: reset
         sep = ~on
         st.lam[sep] = 0.0
         st.vn_prev = np.where(on, vn, 0.0)
@@ -480,6 +502,7 @@ class Contact(Component):
                 "k_n_mean_N_per_m": float(np.mean(st.k)) if st.k is not None else None,
                 "multiplier_updates": st.n_updates,
                 "multiplier_energy_J": st.update_energy,
+                "multiplier_releases": st.n_released,
                 "friction_dissipated_J": st.friction_dissipated,
                 "ignored_deep": st.ignored_deep,
             }

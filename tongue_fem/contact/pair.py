@@ -83,6 +83,8 @@ class PairMemory:
         d = dict(d)
         if "stats" not in d:
             d["stats"] = np.array([float(d.pop(name, 0.0)) for name, _ in _STATS])
+        elif len(d["stats"]) < len(_STATS):  # pickled before later statistics existed: they start at 0
+            d["stats"] = np.concatenate([d["stats"], np.zeros(len(_STATS) - len(d["stats"]))])
         self.__dict__.update(d)
         if "search" not in d:
             self.search = QueryCache(len(self.lam))
@@ -101,9 +103,11 @@ def _stat(index: int, kind):
 # the run statistics of a pair, in the order of the update kernel's stats array: update_energy [J]
 # (energy added by multiplier updates), n_updates, ignored_deep (nodes behind max_depth), n_active,
 # pen [m] / force [N] (last accepted state's largest penetration / total normal force), their run
-# maxima max_pen [m], max_force [N] and max_node_force [N]
+# maxima max_pen [m], max_force [N] and max_node_force [N], and n_released (nodes released: outside
+# the target by more than FTOLN with a multiplier still pushing, their lambda set to 0)
 _STATS = (("update_energy", float), ("n_updates", int), ("ignored_deep", int), ("n_active", int), ("pen", float),
-          ("force", float), ("max_pen", float), ("max_force", float), ("max_node_force", float))
+          ("force", float), ("max_pen", float), ("max_force", float), ("max_node_force", float),
+          ("n_released", int))
 for _i, (_name, _kind) in enumerate(_STATS):
     setattr(PairMemory, _name, _stat(_i, _kind))
 

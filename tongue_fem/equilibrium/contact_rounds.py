@@ -7,10 +7,11 @@ band |g_i| <= band x FTOLN of its pair:
 
 * g_i < -FTOLN: it penetrates more than allowed (the paper's criterion, as ``Contact.augment``);
 * g_i > +FTOLN with p_i > 0: a multiplier left from earlier in the load path holds it off the
-  target by more than FTOLN. ``Contact.augment`` never lowers such a multiplier (in a run the node
-  soon separates, which resets it), so a continuation that pressed a node at one load and lifted
-  it at the next would keep pushing it away: the static answer would depend on the path by more
-  than FTOLN (seen on the ICP velum, 0.35 mm).
+  target by more than FTOLN. A continuation that pressed a node at one load and lifted it at the
+  next would otherwise keep pushing it away: the static answer would depend on the path by more
+  than FTOLN (seen on the ICP velum, 0.35 mm). A run's ``Contact.augment`` keeps such a multiplier
+  (or, with ``al_release``, sets it to 0 at once); here it is lowered to p, the Uzawa step, and the
+  statistics refresh below (mode ``"off"``) leaves it.
 
 Nodes that no longer press (p_i = 0, or not active) get lambda_i = 0. Returns the number of
 multipliers changed; the contact's statistics are then refreshed by ``Contact.augment`` in its
