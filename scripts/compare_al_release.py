@@ -119,8 +119,8 @@ def main() -> int:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1) + "\n")
-    print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
-    return 0
+    print("wrote", os.path.relpath(out, ROOT) if out.resolve().is_relative_to(ROOT) else out)
+    return 0 if verdict["identical_wherever_nothing_is_released"] else 1
 
 
 if __name__ == "__main__":
