@@ -14,7 +14,7 @@ the key false and true, in the same process for both, and reports per run:
   velocities [m/s];
 * ``force_N``: each pair's final normal force [N] with the key false and true, and
   ``held_off_N``: the part of it (key false) pushing nodes that sit outside their target by more
-  than FTOLN, the force the release removes.
+  than FTOLN, the force the release removes (the summary's ``final_held_off_force_N``).
 
 Writes scripts/results/compare_al_release.json (``--out``) and prints the table.
 
@@ -38,24 +38,6 @@ DEFAULT_ICP = ROOT.parent / "shared" / "reference" / "artisynth_tongue" / "tongu
 SCENES = ROOT / "scenes" / "paper"
 
 
-def _held_off(result) -> dict:
-    """Per pair: the normal force [N] on nodes outside their target by more than FTOLN."""
-    import numpy as np
-
-    ct = result.model.component("contact")
-    if ct is None:
-        return {}
-    out = {}
-    for pair, st in zip(ct.pairs, ct.entry(result.state).pairs):
-        q = pair.target.query(result.state.x[pair.nodes])
-        act = q.status == 1
-        g = np.where(act, q.gap, 0.0)
-        k = st.k if st.k is not None else ct.penalty.stiffness(result.model, None, ct.pairs.index(pair))
-        p = np.where(act, np.maximum(0.0, st.lam - k * g), 0.0)
-        out[pair.name] = float(p[(p > 0) & (g > pair.ftoln)].sum())
-    return out
-
-
 def run_pair(job: dict) -> dict:
     """One scene with al_release false and true: the comparison row (module docstring)."""
     import numpy as np
@@ -72,7 +54,8 @@ def run_pair(job: dict) -> dict:
         c = r.summary.get("contact") or {}
         rows[release] = {"result": r, "wall_s": time.perf_counter() - t0, "status": r.status,
                          "releases": {k: v.get("multiplier_releases") for k, v in c.items()},
-                         "force_N": {k: v.get("final_force_N") for k, v in c.items()}}
+                         "force_N": {k: v.get("final_force_N") for k, v in c.items()},
+                         "held_off_N": {k: v.get("final_held_off_force_N") for k, v in c.items()}}
     a, b = rows[False]["result"], rows[True]["result"]
     xa, xb, va, vb = (np.asarray(z) for z in (a.state.x, b.state.x, a.state.v, b.state.v))
     return {"scene": f"scenes/paper/{job['scene']}", "mesh": "icp" if job["icp"] else "builtin",
@@ -81,7 +64,7 @@ def run_pair(job: dict) -> dict:
             "bit_identical": bool(np.array_equal(xa, xb) and np.array_equal(va, vb)),
             "max_dx_m": float(np.abs(xa - xb).max()), "max_dv_m_s": float(np.abs(va - vb).max()),
             "force_N": {"false": rows[False]["force_N"], "true": rows[True]["force_N"]},
-            "held_off_N": _held_off(a), "wall_s": [rows[False]["wall_s"], rows[True]["wall_s"]]}
+            "held_off_N": rows[False]["held_off_N"], "wall_s": [rows[False]["wall_s"], rows[True]["wall_s"]]}
 
 
 def main() -> int:

@@ -303,3 +303,22 @@ def test_summary_prints_the_newton_counters_and_step_cuts_only_when_there_are_so
     out = io.StringIO()
     _print_summary({**base, "integrator": "central_difference"}, "d", out)  # explicit: no Newton line
     assert "newton" not in out.getvalue()
+
+
+def test_summary_names_a_push_from_outside_the_target_and_the_key_that_releases_it():
+    import io
+
+    from tongue_fem.cli import _print_summary
+
+    base = {"status": "ok", "message": "", "n_nodes": 10, "n_elements": {"hex8": 1}, "mass_kg": 0.001,
+            "steps": 3, "integrator": "central_difference", "simulated_time": 0.03, "dt": 1e-4, "wall_time_s": 0.1,
+            "max_displacement_m": 0.0, "final_displacement_m": 0.0}
+    text = {}
+    for held in (0.0, 0.27):
+        out = io.StringIO()
+        pair = {"max_penetration_m": 2e-4, "max_force_N": 0.4, "final_held_off_force_N": held}
+        _print_summary({**base, "contact": {"soft_palate": pair}}, "d", out)
+        text[held] = [ln for ln in out.getvalue().splitlines() if ln.startswith("contact")]
+    assert text[0.0] == ["contact       soft_palate: max penetration 0.200 mm, max force 0.4 N"]
+    assert text[0.27][0].endswith("; at the end 0.27 N pushes nodes from more than FTOLN outside the target "
+                                  "([contact] al_release = true releases them)")

@@ -289,11 +289,12 @@ def test_a_node_held_off_its_target_by_more_than_ftoln_is_released(mode, frictio
     assert lam[1] > 0.0 and f[1, 2] == pytest.approx(lam0 - k * 1e-4) and lam[2] > 0.0
     p0 = lam0 - k * 1e-3
     assert s["multiplier_energy_J"] == pytest.approx(-p0 ** 2 / (2 * k), rel=1e-12)
-    assert s["n_active"] == 2
-    lam, f, s = results["off"]
-    assert np.all(lam == lam0) and f[0, 2] == pytest.approx(lam0 - k * 1e-3) and s["multiplier_releases"] == 0
-    lam, f, s = results["default"]
-    assert lam[0] == lam0 and f[0, 2] == pytest.approx(lam0 - k * 1e-3) and s["multiplier_releases"] == 0
+    assert s["n_active"] == 2 and s["final_held_off_force_N"] == 0.0
+    for m in ("off", "default"):   # held: node 0's push from 1 mm outside is reported
+        lam, f, s = results[m]
+        assert lam[0] == lam0 and f[0, 2] == pytest.approx(p0) and s["multiplier_releases"] == 0
+        assert s["final_held_off_force_N"] == pytest.approx(p0) == s["max_held_off_force_N"]
+    assert np.all(results["off"][0] == lam0)
 
 
 def test_a_pair_memory_pickled_before_the_release_count_resumes_with_it_at_zero():
@@ -310,4 +311,4 @@ def test_a_pair_memory_pickled_before_the_release_count_resumes_with_it_at_zero(
     old = PairMemory.__new__(PairMemory)
     old.__setstate__(d)
     back = pickle.loads(pickle.dumps(old))
-    assert back.n_released == 0 and back.n_updates == 7 and back.max_pen == 1e-4 and len(back.stats) == 10
+    assert back.n_released == 0 and back.n_updates == 7 and back.max_pen == 1e-4 and len(back.stats) == 12 and back.max_held_off == 0.0

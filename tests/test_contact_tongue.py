@@ -77,6 +77,26 @@ def test_icp_tongue_pressed_on_the_palate_holds_ftoln(icp_dir):
     assert np.nanmin(np.where(np.isfinite(g), g, np.inf)) >= -init
 
 
+def test_the_built_in_supine_tongue_ends_with_a_push_from_outside_the_soft_palate_unless_released():
+    """The built-in tongue supine (scenes/paper/fig3_supine.toml, the paper preset, 1 s): by default
+    it ends with soft-palate nodes that a held multiplier pushes from more than FTOLN outside the
+    target (0.27 N of the pair's 0.39 N, scripts/compare_al_release.py); with ``[contact] al_release
+    = true`` nodes are released and none is left so. The summary reports both."""
+    from tongue_fem.run import run_scene
+
+    out = {}
+    for release in (False, True):
+        r = run_scene("scenes/paper/fig3_supine.toml", overrides=['time.quality="paper"', "output.contour=false",
+                                                                  f"contact.al_release={str(release).lower()}"],
+                      write=False)
+        assert r.ok, r.message
+        out[release] = r.summary["contact"]["soft_palate"]
+    held, released = out[False], out[True]
+    assert held["multiplier_releases"] == 0 and held["final_held_off_force_N"] > 0.5 * held["final_force_N"] > 0.1
+    assert released["multiplier_releases"] > 0 and released["final_held_off_force_N"] == 0.0
+    assert released["final_penetration_m"] <= 1.05 * released["ftoln_m"]
+
+
 def test_al_release_reaches_the_contact_and_defaults_to_off():
     """[contact] al_release (round 16): false by default (the numbers of rounds 1-16), the scene's
     value is the component's, and a value that is not a boolean is refused naming the key."""

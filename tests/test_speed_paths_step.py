@@ -140,7 +140,7 @@ def test_contact_kernels_equal_the_numpy_path(mode, seed, release):
         for name in ("lam", "vn_prev", "quiet"):
             np.testing.assert_array_equal(getattr(st, name), getattr(st_ref, name), err_msg=name)
         for name in ("update_energy", "n_updates", "ignored_deep", "n_active", "pen", "force", "max_pen",
-                     "max_force", "max_node_force", "n_released", "t_prev"):
+                     "max_force", "max_node_force", "n_released", "held_off", "max_held_off", "t_prev"):
             assert getattr(st, name) == getattr(st_ref, name), name
     if mode == "always":
         assert n_k > 0

@@ -87,8 +87,11 @@ def _print_summary(s: dict, directory, out=sys.stdout) -> None:
     if groups:
         w("muscles [N]   " + ", ".join(f"{k} max {v['max_force_N']:.3g}" for k, v in groups.items()) + "\n")
     for pair, c in (s.get("contact") or {}).items():
+        held = c.get("final_held_off_force_N") or 0.0
         w(f"contact       {pair}: max penetration {1e3 * (c.get('max_penetration_m') or 0):.3f} mm, "
-          f"max force {c.get('max_force_N') or 0:.3g} N\n")
+          f"max force {c.get('max_force_N') or 0:.3g} N"
+          + (f"; at the end {held:.3g} N pushes nodes from more than FTOLN outside the target "
+             "([contact] al_release = true releases them)" if held > 0 else "") + "\n")
     if directory is not None:
         w(f"output        {directory}/ (summary.json, history.npz, contour.png)\n")
 

@@ -78,7 +78,9 @@ def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev
 
     Changes lam, vn_prev, quiet (k,) in place; p (k,) and buf (k,) are scratch (p ends as the
     normal force after the update). stats (in/out, float64): [update_energy, n_updates,
-    ignored_deep, n_active, pen, force, max_pen, max_force, max_node_force, n_released]. A node
+    ignored_deep, n_active, pen, force, max_pen, max_force, max_node_force, n_released, held_off,
+    max_held_off] (held_off [N]: the normal force on nodes outside the target by more than FTOLN
+    after the update). A node
     outside its target by more than FTOLN that a held multiplier still pushes (g > ftoln, p > 0) is
     released when ``release`` (al_release), in every mode but 0: lambda = 0, its -p^2/2k counted in
     update_energy. Returns the
@@ -160,4 +162,13 @@ def _augment(mode, gap, normal, status, lam, k, nodes, mass, v, has_v, t, t_prev
             pmax = p[i]
     stats[8] = max(stats[8], pmax if n else 0.0)
     stats[9] += n_rel
+    # the force on nodes held off their target by more than FTOLN (a held multiplier's push)
+    m_held = 0
+    for i in range(n):
+        if p[i] > 0.0 and gap[i] > ftoln:
+            buf[m_held] = p[i]
+            m_held += 1
+    held = _np_sum(buf, m_held) if m_held else 0.0
+    stats[10] = held
+    stats[11] = max(stats[11], held)
     return n_upd

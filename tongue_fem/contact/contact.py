@@ -431,6 +431,9 @@ class Contact(Component):
         st.max_pen = max(st.max_pen, st.pen)
         st.max_force = max(st.max_force, st.force)
         st.max_node_force = max(st.max_node_force, float(p.max()) if len(p) else 0.0)
+        held = (p > 0) & (g > pair.ftoln)
+        st.held_off = float(np.sum(p[held])) if held.any() else 0.0
+        st.max_held_off = max(st.max_held_off, st.held_off)
         return total
 
     def add_tangent(self, model, state, control, rows, cols, vals) -> None:
@@ -503,6 +506,8 @@ class Contact(Component):
                 "multiplier_updates": st.n_updates,
                 "multiplier_energy_J": st.update_energy,
                 "multiplier_releases": st.n_released,
+                "final_held_off_force_N": st.held_off,
+                "max_held_off_force_N": st.max_held_off,
                 "friction_dissipated_J": st.friction_dissipated,
                 "ignored_deep": st.ignored_deep,
             }

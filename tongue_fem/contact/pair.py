@@ -103,11 +103,13 @@ def _stat(index: int, kind):
 # the run statistics of a pair, in the order of the update kernel's stats array: update_energy [J]
 # (energy added by multiplier updates), n_updates, ignored_deep (nodes behind max_depth), n_active,
 # pen [m] / force [N] (last accepted state's largest penetration / total normal force), their run
-# maxima max_pen [m], max_force [N] and max_node_force [N], and n_released (nodes released: outside
-# the target by more than FTOLN with a multiplier still pushing, their lambda set to 0)
+# maxima max_pen [m], max_force [N] and max_node_force [N], n_released (nodes released: outside
+# the target by more than FTOLN with a multiplier still pushing, their lambda set to 0), and
+# held_off [N] / max_held_off [N] (the last state's / the run's largest normal force on nodes
+# outside the target by more than FTOLN: a held multiplier's push from outside, 0 with al_release)
 _STATS = (("update_energy", float), ("n_updates", int), ("ignored_deep", int), ("n_active", int), ("pen", float),
           ("force", float), ("max_pen", float), ("max_force", float), ("max_node_force", float),
-          ("n_released", int))
+          ("n_released", int), ("held_off", float), ("max_held_off", float))
 for _i, (_name, _kind) in enumerate(_STATS):
     setattr(PairMemory, _name, _stat(_i, _kind))
 
