@@ -322,3 +322,20 @@ def test_summary_names_a_push_from_outside_the_target_and_the_key_that_releases_
     assert text[0.0] == ["contact       soft_palate: max penetration 0.200 mm, max force 0.4 N"]
     assert text[0.27][0].endswith("; at the end 0.27 N pushes nodes from more than FTOLN outside the target "
                                   "([contact] al_release = true releases them)")
+
+
+def test_summary_gives_the_range_of_steps_when_the_step_moved():
+    import io
+
+    from tongue_fem.cli import _print_summary
+
+    base = {"status": "ok", "message": "", "n_nodes": 10, "n_elements": {"hex8": 1}, "mass_kg": 0.001,
+            "steps": 3, "integrator": "central_difference", "simulated_time": 0.03, "wall_time_s": 0.1,
+            "dt_limit": 1.18e-4, "max_displacement_m": 0.0, "final_displacement_m": 0.0}
+    lines = {}
+    for lo, hi in ((9.11e-5, 9.11e-5), (9.11e-5, 2.35e-4)):
+        out = io.StringIO()
+        _print_summary({**base, "dt": 9.11e-5, "dt_min": lo, "dt_max": hi}, "d", out)
+        lines[hi] = [ln for ln in out.getvalue().splitlines() if ln.startswith("time")][0]
+    assert "3 steps of 9.11e-05 s (stable limit 0.000118 s), wall" in lines[9.11e-5]
+    assert "3 steps of 9.11e-05-0.000235 s (last 9.11e-05 s; stable limit 0.000118 s), wall" in lines[2.35e-4]

@@ -67,10 +67,10 @@ def _print_summary(s: dict, directory, out=sys.stdout) -> None:
         explicit = s.get("integrator") == "central_difference"
         lim = f"stable limit {s.get('dt_limit', 0):.3g} s" if explicit else f"{s.get('integrator')}"
         dt, lo, hi = s.get("dt", 0), s.get("dt_min"), s.get("dt_max")
-        size = f"{dt:.3g} s" if lo is None or hi is None or f"{lo:.3g}" == f"{hi:.3g}" \
-            else f"{lo:.3g}-{hi:.3g} s (last {dt:.3g} s)"
+        size = f"{dt:.3g} s ({lim})" if lo is None or hi is None or f"{lo:.3g}" == f"{hi:.3g}" \
+            else f"{lo:.3g}-{hi:.3g} s (last {dt:.3g} s; {lim})"
         w(f"time          {s.get('simulated_time', 0):.4f} s simulated in {s.get('steps')} steps of "
-          f"{size} ({lim}), wall {s.get('wall_time_s', 0):.2f} s\n")
+          f"{size}, wall {s.get('wall_time_s', 0):.2f} s\n")
         w(f"displacement  max {1e3 * (s.get('max_displacement_m') or 0):.2f} mm, final {1e3 * (s.get('final_displacement_m') or 0):.2f} mm\n")
     nw = s.get("newton") or {}
     if nw:
