@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from tongue_fem.reversal import reversal_carriers
+from tongue_fem.reversal import find_carriers, reversal_carriers
 
 
 def _model(n, contact_nodes=(), al_release=False):
@@ -51,3 +51,16 @@ def test_a_whole_mesh_reversing_reads_as_spread():
 def test_no_reversal_gives_nothing():
     v0, _ = _velocities(20, [])
     assert reversal_carriers(_model(20), v0, v0) == ""
+
+
+def test_a_contact_chatter_is_told_apart_from_a_mesh_past_its_step():
+    v0, v1 = _velocities(100, [8, 71])
+    c = find_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1)
+    assert c.nodes[:2] == (8, 71) and c.pairs == ("soft_palate",) and c.contact_chatter and c.release_hint
+    assert c.clause() == reversal_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1)
+    v0, v1 = _velocities(100, [5, 6])
+    assert not find_carriers(_model(100, contact_nodes=[50, 51]), v0, v1).contact_chatter
+    v0, v1 = _velocities(100, [], rest=1e-3)
+    assert find_carriers(_model(100), v0, -v0) is not None
+    assert not find_carriers(_model(100, contact_nodes=[8]), v0, -v0).contact_chatter   # spread: no chatter
+    assert find_carriers(_model(100), v0, v0) is None                                   # nothing reverses

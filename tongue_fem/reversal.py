@@ -9,11 +9,48 @@ stop's message says which, so that the user does not shorten a step that is not 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
-def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3) -> str:
-    """A clause naming the nodes whose reversal dominates, for the stop's message.
+@dataclass(frozen=True)
+class Carriers:
+    """The nodes that carry a velocity reversal.
+
+    nodes : the nodes with the largest reversal, largest first (at most ``top``)
+    share : the part of the whole reversal they carry, in [0, 1]
+    pairs : the contact pairs whose nodes they include
+    release_hint : the contact does not release nodes held off their target (``al_release``
+        false), so the message names the key
+    """
+
+    nodes: tuple
+    share: float
+    pairs: tuple
+    release_hint: bool
+
+    @property
+    def contact_chatter(self) -> bool:
+        """A few contact nodes carry most of it: a contact chatter, not the mesh past its step."""
+        return self.share >= 0.5 and bool(self.pairs)
+
+    def clause(self) -> str:
+        """The sentence the stop's message ends with (:func:`reversal_carriers`)."""
+        names = ", ".join(str(i) for i in self.nodes)
+        if self.share < 0.5:
+            return f". It is spread over the mesh (nodes {names} carry {100 * self.share:.0f} % of it)"
+        where = ""
+        if self.pairs:
+            where = (f", contact nodes of {', '.join(repr(n) for n in self.pairs)}: a contact chatter, which a "
+                     "smaller step may not cure")
+            if self.release_hint:
+                where += " ([contact] al_release = true releases a node that a held multiplier pushes from outside its target)"
+        return f". The reversal is carried by nodes {names} ({100 * self.share:.0f} % of it){where}"
+
+
+def find_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3) -> Carriers | None:
+    """The nodes whose reversal dominates (:class:`Carriers`), or None when no node reverses.
 
     Parameters
     ----------
@@ -21,23 +58,15 @@ def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int
         ``pairs`` name their nodes)
     v_previous, v_new : (n_nodes, 3) float64 [m/s], v(n-1/2) and v(n+1/2)
     top : how many nodes to name
-
-    Returns
-    -------
-    str : a sentence to append, e.g. ". The reversal is carried by nodes 821, 408 (93 % of it), contact
-        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure" (and, without
-        ``al_release``, the key that releases such nodes), or ". It is
-        spread over the mesh (nodes ... carry 4 % of it)", or "" when no node reverses.
     """
     e = np.asarray(model.mass) * np.einsum("ij,ij->i", v_previous, v_new)   # [J] x 2 per node
     neg = np.minimum(e, 0.0)
     total = float(neg.sum())
     if not total < 0.0:
-        return ""
+        return None
     order = np.argsort(neg, kind="stable")[:top]
     order = order[neg[order] < 0.0]
     share = float(neg[order].sum()) / total
-    names = ", ".join(str(int(i)) for i in order)
     pairs, released = [], True
     for c in getattr(model, "components", ()):
         if c.name == "contact":
@@ -45,10 +74,20 @@ def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int
             for p in c.pairs:
                 if np.isin(order, p.nodes).any():
                     pairs.append(p.name)
-    if share < 0.5:
-        return f". It is spread over the mesh (nodes {names} carry {100 * share:.0f} % of it)"
-    where = f", contact nodes of {', '.join(repr(n) for n in pairs)}: a contact chatter, which a smaller step " \
-        "may not cure" if pairs else ""
-    if pairs and not released:
-        where += " ([contact] al_release = true releases a node that a held multiplier pushes from outside its target)"
-    return f". The reversal is carried by nodes {names} ({100 * share:.0f} % of it){where}"
+    return Carriers(tuple(int(i) for i in order), share, tuple(pairs), not released)
+
+
+def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3) -> str:
+    """A clause naming the nodes whose reversal dominates, for the stop's message.
+
+    Parameters: those of :func:`find_carriers`.
+
+    Returns
+    -------
+    str : a sentence to append, e.g. ". The reversal is carried by nodes 821, 408 (93 % of it), contact
+        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure" (and, without
+        ``al_release``, the key that releases such nodes), or ". It is spread over the mesh (nodes
+        ... carry 4 % of it)", or "" when no node reverses.
+    """
+    c = find_carriers(model, v_previous, v_new, top)
+    return "" if c is None else c.clause()

@@ -19,7 +19,7 @@ import numpy as np
 
 from ._sums import _max_distance, _max_ratio
 from .errors import SimulationError
-from .reversal import reversal_carriers
+from .reversal import find_carriers
 
 
 @dataclass
@@ -383,11 +383,13 @@ class Simulation:
             if en["kinetic"] < -0.1 * half and half > 1e-9 * max(self.energy_scale, 1e-12):
                 self._flips += 1
                 if self._flips >= 8:
+                    carriers = None if previous is None else find_carriers(m, previous.v, s.v)
+                    at = (f"at dt = {self.dt:.3g} s" if carriers is not None and carriers.contact_chatter
+                          else f"dt = {self.dt:.3g} s is unstable for this model")
                     raise SimulationError(
                         f"step-to-step velocity reversal at step {s.step}, t = {s.t:.6g} s: the velocities have "
                         f"flipped sign every step for {self._flips} checks in a row (a period-2 numerical "
-                        f"oscillation); dt = {self.dt:.3g} s is unstable for this model"
-                        + ("" if previous is None else reversal_carriers(m, previous.v, s.v)), status="unstable",
+                        f"oscillation); {at}" + ("" if carriers is None else carriers.clause()), status="unstable",
                         step=s.step, time=s.t)
             else:
                 self._flips = 0
