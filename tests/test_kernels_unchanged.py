@@ -95,3 +95,18 @@ def test_threaded_hex8_is_deterministic(fm):
         assert W == W0 and np.array_equal(f, f0)  # forces: bitwise the serial kernel
         assert np.abs(K - K0).max() <= 1e-13 * np.abs(K0).max()  # tangent: colour order vs element order
         assert np.array_equal(K, results[0][2])  # the same numbers for 1 and 2 threads
+
+
+def test_the_hex8_tangent_kernel_refuses_a_rule_other_than_its_eight_points():
+    """The hex8 full / F-bar tangent is compiled for the 2x2x2 rule's 8 points only (one copy of the
+    element, half the compile time): handed 1 point it raises instead of computing with 8."""
+    from tongue_fem.elements import _tangent_kernels as KT
+
+    X, cells = MESHES["tongue-coarse"]
+    blk = ElementBlock(X, cells["hex8"], "hex8", "full", MR, 1000.0, parallel=False)
+    blk.tangent(X)  # builds the pattern and the scatter maps
+    one = lambda a, axis: np.ascontiguousarray(np.take(a, [0], axis=axis))  # noqa: E731
+    data = np.zeros(blk._pattern.nnz)
+    with pytest.raises(ValueError, match="2x2x2"):
+        KT._tangent_hex8(X.copy(), blk.conn, one(blk._dNq, 1), one(blk._dNt, 3), one(blk._dNw, 1), one(blk.w0, 1),
+                         blk.volume0, blk._prm, np.ones(blk.n_elements), blk._eb, blk._es, data, False)

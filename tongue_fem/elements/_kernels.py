@@ -254,6 +254,25 @@ def _forces_hex8(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar):
     return Wt
 
 
+@njit(cache=True, error_model="numpy", fastmath=CONTRACT)
+def _forces_hex8_span(x, conn, dNt, dNw, w0, V0, prm, scale, fbar, fe, We, e0, e1):
+    """The element forces fe[e] and energies We[e] of the elements e0 <= e < e1 (a chunk of
+    _forces_hex8_par). A function of its own, called and not inlined, so that the parallel kernel's
+    parfor holds a call and not the element's code (inlined there, it took about twice the serial
+    kernel's compile time cold)."""
+    nq = dNt.shape[3]
+    S = np.empty(N_SCR)
+    X = np.empty(24)
+    for e in range(e0, e1):
+        s = scale[e]
+        W = _hex8_element(x, conn, e, dNt, dNw, w0, V0, prm, s, fbar, S, X, fe[e])
+        if fbar:
+            We[e, 0] = W
+        else:
+            for q in range(nq):
+                We[e, q] = s * w0[e, q] * S[O_W + q]
+
+
 @njit(cache=True, error_model="numpy", parallel=True, fastmath=CONTRACT)
 def _forces_hex8_par(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar, fe, We):
     """_forces_hex8 with the element loop over threads; fe (ne, 8, 3), We (ne, nq) buffers."""
@@ -261,16 +280,7 @@ def _forces_hex8_par(x, conn, dNt, dNw, w0, V0, prm, scale, f, fbar, fe, We):
     nq = dNt.shape[3]
     nchunk = min(ne, 64)
     for c in prange(nchunk):
-        S = np.empty(N_SCR)
-        X = np.empty(24)
-        for e in range(c * ne // nchunk, (c + 1) * ne // nchunk):
-            s = scale[e]
-            W = _hex8_element(x, conn, e, dNt, dNw, w0, V0, prm, s, fbar, S, X, fe[e])
-            if fbar:
-                We[e, 0] = W
-            else:
-                for q in range(nq):
-                    We[e, q] = s * w0[e, q] * S[O_W + q]
+        _forces_hex8_span(x, conn, dNt, dNw, w0, V0, prm, scale, fbar, fe, We, c * ne // nchunk, (c + 1) * ne // nchunk)
     Wt = 0.0
     for e in range(ne):
         if fbar:

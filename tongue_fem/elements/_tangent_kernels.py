@@ -287,18 +287,33 @@ def _dilatation_blocks(W, G, c1, a, b0, k):
 
 @njit(cache=True, error_model="numpy")
 def _tangent_hex8(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, fbar):
-    """hex8 full / F-bar tangent (_hex8_Ke); dNq (ne, nq, 3, 8) the gradients node-last."""
+    """hex8 full / F-bar tangent (_hex8_Ke); dNq (ne, nq, 3, 8) the gradients node-last. The
+    elements in order, by :func:`_tangent_hex8_span`, whose compiled code the parallel kernel
+    shares."""
+    ne = conn.shape[0]
+    _tangent_hex8_span(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, fbar,
+                       np.arange(ne), np.int64(0), ne)  # int64, not a literal 0: one compile for both
+
+
+@njit(cache=True, error_model="numpy")
+def _tangent_hex8_span(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, fbar, order, t0, t1):
+    """The hex8 tangent of the elements order[t0:t1], in that order, scattered into data (all of
+    them for :func:`_tangent_hex8`, a chunk of one colour for :func:`_tangent_hex8_par`). A
+    function of its own, called and not inlined, so that its code (about 60 s to compile cold on a
+    2.0 GHz core with _hex8_Ke in it twice, 30 s once) is compiled once for both kernels, and the parallel
+    kernel's parfor holds a call, not the element (inlined there, the parfor passes took 115 s)."""
     S = np.empty(N_SCR)
     X = np.empty(24)
     cw = np.empty(N_COEFFS)
     G = np.empty((3, 8))
     W = np.empty(NW)
-    nq, k = dNt.shape[3], conn.shape[1]
-    for e in range(conn.shape[0]):
-        if nq == 8 and k == 8:  # constants (see _hex8_Ke)
-            _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, 8, 8)
-        else:
-            _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, nq, k)
+    if dNt.shape[3] != 8 or conn.shape[1] != 8:
+        raise ValueError("the hex8 full / F-bar tangent takes 8 nodes and the 2x2x2 rule's 8 points")
+    for t in range(t0, t1):
+        e = order[t]
+        # the 8 points and 8 nodes as constants (see _hex8_Ke); the one rule the blocks make, so
+        # the element is compiled once (a second, general copy doubled the compile time)
+        _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, 8, 8)
         _scatter_Ke_sym(eb, es, e, W, data)
 
 
@@ -307,24 +322,13 @@ def _tangent_hex8_par(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, 
     """_tangent_hex8 over threads, colour by colour: the elements order[cptr[c]:cptr[c+1]] of colour c
     share no node, so their scatters never touch the same entry and each entry receives its element
     contributions in colour order, whatever the thread count (deterministic)."""
-    nq, k = dNt.shape[3], conn.shape[1]
     for c in range(cptr.shape[0] - 1):
         lo = cptr[c]
         nel = cptr[c + 1] - lo
         nchunk = min(nel, 16)
         for ch in prange(nchunk):
-            S = np.empty(N_SCR)
-            X = np.empty(24)
-            cw = np.empty(N_COEFFS)
-            G = np.empty((3, 8))
-            W = np.empty(NW)
-            for t in range(lo + ch * nel // nchunk, lo + (ch + 1) * nel // nchunk):
-                e = order[t]
-                if nq == 8 and k == 8:  # constants (see _hex8_Ke)
-                    _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, 8, 8)
-                else:
-                    _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, scale[e], fbar, S, X, cw, G, W, nq, k)
-                _scatter_Ke_sym(eb, es, e, W, data)
+            _tangent_hex8_span(x, conn, dNq, dNt, dNw, w0, V0, prm, scale, eb, es, data, fbar, order,
+                               lo + ch * nel // nchunk, lo + (ch + 1) * nel // nchunk)
 
 
 @njit(cache=True)
