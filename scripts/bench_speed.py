@@ -316,28 +316,25 @@ def main(argv=None) -> int:
                     print(f"[{rep + 1}/{a.repeats}] {phase:8s} {threads} thr {label:6s} "
                           f"{json.dumps({k: v for k, v in r.items() if not isinstance(v, dict)}, default=float)[:160]}",
                           flush=True)
-    key = {"preview": "loop_s_per_s", "paper": "loop_s_per_s", "paper_gershgorin": "loop_s_per_s",
-           "paper_gershgorin_current": "loop_s_per_s", "process": "process_s", "static": "static_s"}
-    cpu_key = {"preview": "loop_cpu_s_per_s", "paper": "loop_cpu_s_per_s", "paper_gershgorin": "loop_cpu_s_per_s",
-               "paper_gershgorin_current": "loop_cpu_s_per_s",
-               "process": "process_cpu_s", "static": "static_cpu_s"}
-    target = {"preview": TARGETS["preview_loop_s_per_s"], "paper": TARGETS["paper_loop_s_per_s"],
-              "paper_gershgorin": TARGETS["paper_loop_s_per_s"],
-              "paper_gershgorin_current": TARGETS["paper_loop_s_per_s"], "process": TARGETS["preview_process_s"],
-              "static": TARGETS["static_s"]}
-    what = {"preview": "preview step loop [s per simulated s]", "paper": "paper step loop [s per simulated s]",
-            "paper_gershgorin": "paper loop, stable_step = gershgorin [s/s]",
-            "paper_gershgorin_current": "paper loop, stable_step = gershgorin_current [s/s]",
-            "process": "tongue-sim run, preview 1 s [s wall]", "static": "static equilibrium [s]"}
+    loop = ("loop_s_per_s", "loop_cpu_s_per_s", TARGETS["paper_loop_s_per_s"])
+    # phase: (the child's figure, its CPU-time figure, the target, the table's label)
+    phases = {"preview": ("loop_s_per_s", "loop_cpu_s_per_s", TARGETS["preview_loop_s_per_s"],
+                          "preview step loop [s per simulated s]"),
+              "paper": loop + ("paper step loop [s per simulated s]",),
+              "paper_gershgorin": loop + ("paper loop, stable_step = gershgorin [s/s]",),
+              "paper_gershgorin_current": loop + ("paper loop, stable_step = gershgorin_current [s/s]",),
+              "process": ("process_s", "process_cpu_s", TARGETS["preview_process_s"], "tongue-sim run, preview 1 s [s wall]"),
+              "static": ("static_s", "static_cpu_s", TARGETS["static_s"], "static equilibrium [s]")}
     figures = []  # (phase, key, CPU key, what): the static phase gives its second solve a row too
     for phase in a.phases:
-        figures.append((phase, key[phase], cpu_key[phase], what[phase]))
+        k, ck, _, what = phases[phase]
+        figures.append((phase, k, ck, what))
         if phase == "static":
             figures.append((phase, "static_again_s", "static_again_cpu_s", "static equilibrium, again in-process [s]"))
     table = []
     for phase, k, ck, label_of in figures:
         for threads in a.threads:
-            row = {"figure": label_of, "threads": threads, "target": target[phase]}
+            row = {"figure": label_of, "threads": threads, "target": phases[phase][2]}
             for label, _ in trees:
                 ok = [r for r in runs[(phase, threads, label)] if r.get(k) is not None]
                 if ok:
@@ -354,9 +351,9 @@ def main(argv=None) -> int:
                     row[f"{label}_all"] = [r[k] for r in ok]
                     row[f"{label}_median"] = float(statistics.median(row[f"{label}_all"]))
             if "after" in row:
-                row["meets_target"] = bool(row["after"] <= target[phase])
+                row["meets_target"] = bool(row["after"] <= phases[phase][2])
                 if row.get("after_cpu") is not None:
-                    row["meets_target_cpu"] = bool(row["after_cpu"] <= target[phase])
+                    row["meets_target_cpu"] = bool(row["after_cpu"] <= phases[phase][2])
             table.append(row)
     print(f"\n{'figure':42s} {'thr':>3s} {'target':>7s} {'before':>8s} {'after':>8s} {'bef cpu':>8s} {'aft cpu':>8s}"
           f" {'bef med':>8s} {'aft med':>8s} {'load':>5s}")

@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from tongue_fem.reversal import find_carriers, reversal_carriers
+from tongue_fem.reversal import find_carriers
 
 
 def _model(n, contact_nodes=(), al_release=False):
@@ -26,38 +26,37 @@ def _velocities(n, flipping, amplitude=0.05, rest=1e-4, seed=0):
 
 def test_two_chattering_contact_nodes_are_named_with_their_pair():
     v0, v1 = _velocities(100, [8, 71])
-    msg = reversal_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1)
+    msg = find_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1).clause()
     assert msg.startswith(". The reversal is carried by nodes 8, 71")
     assert "(100 % of it)" in msg or "(99 % of it)" in msg
     assert "contact nodes of 'soft_palate'" in msg and "a smaller step may not cure" in msg
     assert "al_release = true" in msg
-    msg = reversal_carriers(_model(100, contact_nodes=[8, 71, 3], al_release=True), v0, v1)
+    msg = find_carriers(_model(100, contact_nodes=[8, 71, 3], al_release=True), v0, v1).clause()
     assert "a smaller step may not cure" in msg and "al_release" not in msg
 
 
 def test_chattering_nodes_off_any_contact_are_named_without_a_pair():
     v0, v1 = _velocities(100, [5, 6])
-    msg = reversal_carriers(_model(100, contact_nodes=[50, 51]), v0, v1)
+    msg = find_carriers(_model(100, contact_nodes=[50, 51]), v0, v1).clause()
     assert "nodes 5, 6" in msg and "contact" not in msg
 
 
 def test_a_whole_mesh_reversing_reads_as_spread():
     rng = np.random.default_rng(1)
     v0 = rng.normal(size=(200, 3))
-    msg = reversal_carriers(_model(200), v0, -v0)
+    msg = find_carriers(_model(200), v0, -v0).clause()
     assert msg.startswith(". It is spread over the mesh (nodes ") and "carry" in msg
 
 
 def test_no_reversal_gives_nothing():
     v0, _ = _velocities(20, [])
-    assert reversal_carriers(_model(20), v0, v0) == ""
+    assert find_carriers(_model(20), v0, v0) is None
 
 
 def test_a_contact_chatter_is_told_apart_from_a_mesh_past_its_step():
     v0, v1 = _velocities(100, [8, 71])
     c = find_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1)
     assert c.nodes[:2] == (8, 71) and c.pairs == ("soft_palate",) and c.contact_chatter and c.release_hint
-    assert c.clause() == reversal_carriers(_model(100, contact_nodes=[8, 71, 3]), v0, v1)
     v0, v1 = _velocities(100, [5, 6])
     assert not find_carriers(_model(100, contact_nodes=[50, 51]), v0, v1).contact_chatter
     v0, v1 = _velocities(100, [], rest=1e-3)

@@ -36,7 +36,10 @@ class Carriers:
         return self.share >= 0.5 and bool(self.pairs)
 
     def clause(self) -> str:
-        """The sentence the stop's message ends with (:func:`reversal_carriers`)."""
+        """The sentence the stop's message ends with, e.g. ". The reversal is carried by nodes 821,
+        408 (93 % of it), contact nodes of 'soft_palate': a contact chatter, which a smaller step may
+        not cure" (and, without ``al_release``, the key that releases such nodes), or ". It is spread
+        over the mesh (nodes ... carry 4 % of it)"."""
         names = ", ".join(str(i) for i in self.nodes)
         if self.share < 0.5:
             return f". It is spread over the mesh (nodes {names} carry {100 * self.share:.0f} % of it)"
@@ -76,18 +79,3 @@ def find_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3
                     pairs.append(p.name)
     return Carriers(tuple(int(i) for i in order), share, tuple(pairs), not released)
 
-
-def reversal_carriers(model, v_previous: np.ndarray, v_new: np.ndarray, top: int = 3) -> str:
-    """A clause naming the nodes whose reversal dominates, for the stop's message.
-
-    Parameters: those of :func:`find_carriers`.
-
-    Returns
-    -------
-    str : a sentence to append, e.g. ". The reversal is carried by nodes 821, 408 (93 % of it), contact
-        nodes of 'soft_palate': a contact chatter, which a smaller step may not cure" (and, without
-        ``al_release``, the key that releases such nodes), or ". It is spread over the mesh (nodes
-        ... carry 4 % of it)", or "" when no node reverses.
-    """
-    c = find_carriers(model, v_previous, v_new, top)
-    return "" if c is None else c.clause()
