@@ -32,6 +32,34 @@ def np_closest_on_triangle(p, a, b, c):
     return bq
 
 
+def np_closest_on_triangles(p, a, b, c):
+    """:func:`np_closest_on_triangle` over rows: p, a, b, c (m, 3) or broadcastable to it (one point
+    against many triangles, or a point per triangle) -> (m, 3); the same steps, row-wise."""
+    p, a, b, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (p, a, b, c)))
+    dot = lambda u, w: np.einsum("ij,ij->i", u, w)
+    n = np.cross(b - a, c - a)
+    n = n / np.linalg.norm(n, axis=1)[:, None]
+    q = p - dot(p - a, n)[:, None] * n
+    v0, v1, v2 = b - a, c - a, q - a
+    d00, d01, d11 = dot(v0, v0), dot(v0, v1), dot(v1, v1)
+    d20, d21 = dot(v2, v0), dot(v2, v1)
+    den = d00 * d11 - d01 * d01
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    inside = (v >= 0) & (w >= 0) & (v + w <= 1)
+    best = np.full(len(p), np.inf)
+    bq = np.empty_like(p)
+    for s0, s1 in ((a, b), (b, c), (c, a)):
+        d = s1 - s0
+        t = np.clip(dot(p - s0, d) / dot(d, d), 0.0, 1.0)
+        cand = s0 + t[:, None] * d
+        dist = np.linalg.norm(p - cand, axis=1)
+        better = dist < best
+        best = np.where(better, dist, best)
+        bq[better] = cand[better]
+    return np.where(inside[:, None], q, bq)
+
+
 def dome(n=25, size=0.05, height=0.012, z0=0.0):
     """Palate-like open dome: grid over [-size/2, size/2]^2, z = height (1 - r^2), normals down (-z side allowed)."""
     xs = np.linspace(-size / 2, size / 2, n)
@@ -88,6 +116,8 @@ def test_closest_point_kernel_matches_numpy():
     K._closest_points(P, V, T, np.arange(nt), closest, feat)
     ref = np.array([np_closest_on_triangle(P[i], *V[T[i]]) for i in range(nt)])
     assert np.max(np.abs(closest - ref)) < 1e-12
+    # the row-wise reference (the brute force below uses it) is the same reference
+    assert np.max(np.abs(np_closest_on_triangles(P, *(V[T[:, j]] for j in range(3))) - ref)) < 1e-12
     assert set(np.unique(feat)) <= set(range(7))
     # every region is exercised
     assert len(np.unique(feat)) == 7
@@ -109,9 +139,9 @@ def test_grid_matches_brute_force_and_numpy():
     assert np.max(np.abs(qg.gap[fin] - qb.gap[fin])) < 1e-12
     assert np.max(np.abs(qg.normal[fin] - qb.normal[fin])) < 1e-12
     assert np.max(np.abs(qg.closest[fin] - qb.closest[fin])) < 1e-12
-    # unsigned distance and closest point against a NumPy brute force
-    for i in np.flatnonzero(fin)[:150]:
-        cands = np.array([np_closest_on_triangle(P[i], *V[t]) for t in T])
+    # unsigned distance and closest point against a NumPy brute force, at every point in range
+    for i in np.flatnonzero(fin):
+        cands = np_closest_on_triangles(P[i], V[T[:, 0]], V[T[:, 1]], V[T[:, 2]])
         d = np.linalg.norm(cands - P[i], axis=1)
         assert abs(abs(qg.gap[i]) - d.min()) < 1e-12
         assert np.linalg.norm(qg.closest[i] - cands[np.argmin(d)]) < 1e-12

@@ -9,11 +9,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 elements = pytest.importorskip("tongue_fem.elements")
 materials = pytest.importorskip("tongue_fem.materials")
 
+from tongue_fem.cholesky import SupernodalCholesky  # noqa: E402
 from tongue_fem.contact import Contact, ContactPair, Sphere  # noqa: E402
 from tongue_fem.run_memory import RunMemory  # noqa: E402
 
@@ -78,7 +78,7 @@ def test_sphere_into_block_matches_hertz():
                                    shape=(3 * n, 3 * n)).tocsr() if rows else 0
                 Kt = (block.tangent(state.x, scale) + Kc).tocsr()[free][:, free]
                 r = f.ravel()[free]
-                du = spla.spsolve(Kt.tocsc(), r)
+                du = SupernodalCholesky(Kt, ordering="nd").solve(r)  # SPD; SuperLU (COLAMD) took 3 s a solve here
                 state.x.ravel()[free] += du
                 if np.max(np.abs(du)) < 1e-4 * d:
                     break

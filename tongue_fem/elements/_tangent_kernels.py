@@ -58,8 +58,10 @@ def _clear_Ke(W, k):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _point_stiffness(dq, S, q, cw, c01, W, k):
-    """Ke[a i, b k] += sum_JL dN_aJ A_iJkL dN_bL for the blocks b >= a (read by the scatter), A at lane q of S.
+def _point_vectors(dq, S, q, cw, c01, W, k):
+    """The node vectors of one point's contribution to Ke[a i, b k] = sum_JL dN_aJ A_iJkL dN_bL, for
+    the blocks b >= a (read by the scatter), A at lane q of S; the blocks themselves are
+    :func:`_pair_blocks`' (called by :func:`_point_stiffness_hex8` and :func:`_point_stiffness`).
 
     A = cw0 II + cw1 F(x)F + cw2 (F(x)G + G(x)F) + cw3 G(x)G + cw4 G[x]G + cw5 (M(x)G + G(x)M)
         + cw6 (F[x]F + 1(x)_C + B(x)_1)   (materials/_kernels.py; cw already weighted).
@@ -137,21 +139,39 @@ def _point_stiffness(dq, S, q, cw, c01, W, k):
                 W[120 + 8 * i + b] = m
                 W[144 + 8 * i + b] = w5 * W[24 + 8 * i + b]
                 W[168 + 8 * i + b] = w6 * W[8 * i + b]
-    if k == 8:  # hex8 (k a constant): the blocks b >= a lie in b >= 0 for a < 4 and in b >= 4 for a >= 4
-        for a in range(4):
-            _pair_blocks(dq, S, q, c01, W, a, 0, 8, w0, w6)
-        for a in range(4, 8):
-            _pair_blocks(dq, S, q, c01, W, a, 4, 8, w0, w6)
-    else:
-        for a in range(k):
-            _pair_blocks(dq, S, q, c01, W, a, 0, k, w0, w6)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _point_stiffness(dq, S, q, cw, c01, W, k):
+    """:func:`_point_stiffness_hex8`'s contribution for any node count k: the pair loops over b =
+    0..k-1 for every a (the tet4's). Two functions rather than a branch on k: numba inlines before it
+    prunes, so a branch would compile the hex8's eight pair loops into every caller (the tet4 and ANP
+    tangents' compile time, about 18 s cold on a 2.0 GHz core, was mostly those dead copies)."""
+    _point_vectors(dq, S, q, cw, c01, W, k)
+    w0 = cw[0]
+    w6 = cw[6]
+    for a in range(k):
+        _pair_blocks(dq, S, q, c01, W, a, 0, k, w0, w6)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _point_stiffness_hex8(dq, S, q, cw, c01, W):
+    """:func:`_point_vectors` and :func:`_pair_blocks` of an 8-node element (the hex8's, full, F-bar
+    and reduced): the blocks b >= a lie in b >= 0 for a < 4 and in b >= 4 for a >= 4."""
+    _point_vectors(dq, S, q, cw, c01, W, 8)
+    w0 = cw[0]
+    w6 = cw[6]
+    for a in range(4):
+        _pair_blocks(dq, S, q, c01, W, a, 0, 8, w0, w6)
+    for a in range(4, 8):
+        _pair_blocks(dq, S, q, c01, W, a, 4, 8, w0, w6)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _pair_blocks(dq, S, q, c01, W, a, b0, k, w0, w6):
     """The blocks (a, b), b0 <= b < k, of one point's contribution (:func:`_point_stiffness`, whose
     node vectors it reads from W, and w0 = cw[0], w6 = cw[6] its weighted coefficients): every b
-    loop over the lanes b0..k (b0 = 4 for a hex8 node a >= 4: :func:`_point_stiffness`)."""
+    loop over the lanes b0..k (b0 = 4 for a hex8 node a >= 4: :func:`_point_stiffness_hex8`)."""
     da0 = dq[0, a]
     da1 = dq[1, a]
     da2 = dq[2, a]
@@ -265,7 +285,7 @@ def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W, nq
     for q in range(nq):
         w = w0[e, q]
         _weigh(S, q, s * w, pK * w, cw)
-        _point_stiffness(dNq[e, q], S, q, cw, c01, W, 8)
+        _point_stiffness_hex8(dNq[e, q], S, q, cw, c01, W)
     if fbar:
         c1 = s * K / V0[e]  # s V0 K (G/V0)(G/V0)^T
         for a in range(4):  # the blocks b >= a: in b >= 0 for a < 4, b >= 4 after (as in _point_stiffness)
@@ -417,7 +437,7 @@ def _tangent_reduced(x, conn, bgq, bgT, gam, V0, khg, prm, scale, eb, es, data):
             s = scale[e]
             _clear_Ke(W, 8)
             _weigh(S, q, s * V0[e], 0.0, cw)
-            _point_stiffness(bgq[e], S, q, cw, c01, W, 8)
+            _point_stiffness_hex8(bgq[e], S, q, cw, c01, W)
             k = s * khg[e]
             for a in range(8):
                 for b in range(a, 8):
