@@ -374,3 +374,19 @@ def test_the_quotient_graph_of_a_pattern_without_diagonal_entries_is_scipys():
     assert ref.nnz == 4  # the diagonal SciPy's sum adds
     for a, b in ((got.indptr, ref.indptr), (got.indices, ref.indices), (got.data, ref.data)):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_kernels_integer_sort_is_numpys_sort():
+    """_sort_ints (the heapsort the analysis uses in place of np.sort, whose compiled code cost every
+    cold process about 4 s) orders any int64 array as np.sort does: empty, one entry, ties, sorted
+    and reversed input, random rows of the sizes the structures have."""
+    from tongue_fem.cholesky._kernels import _sort_ints
+
+    rng = np.random.default_rng(7)
+    cases = [np.empty(0, np.int64), np.array([5]), np.array([2, 2, 1, 2]), np.arange(9), np.arange(9)[::-1].copy()]
+    cases += [rng.integers(0, 50, size=m) for m in (2, 3, 7, 64, 301)]
+    cases += [rng.permutation(2000)[:m] for m in (17, 500)]
+    for a in cases:
+        got = np.array(a, np.int64)
+        _sort_ints(got)
+        assert np.array_equal(got, np.sort(a)), a

@@ -28,6 +28,39 @@ def _column_of(n, Cp):
 
 
 @njit(cache=True)
+def _sort_ints(a):
+    """Sort a (m,) int64 in place (heapsort). The kernels copy and sort by loops of their own, not
+    by np.sort or an array-to-array slice assignment: numba compiles those two once in every
+    process that meets them, about 4 s and 6 s on a 2.0 GHz core, and only these kernels did
+    (integers sort to the same order by any method)."""
+    m = len(a)
+    for i in range(m // 2 - 1, -1, -1):
+        _sift_down(a, i, m)
+    for end in range(m - 1, 0, -1):
+        v = a[0]
+        a[0] = a[end]
+        a[end] = v
+        _sift_down(a, 0, end)
+
+
+@njit(cache=True, inline="always")
+def _sift_down(a, i, m):
+    """Move a[i] down the max-heap a[:m] to its place."""
+    v = a[i]
+    while True:
+        c = 2 * i + 1
+        if c >= m:
+            break
+        if c + 1 < m and a[c + 1] > a[c]:
+            c += 1
+        if a[c] <= v:
+            break
+        a[i] = a[c]
+        i = c
+    a[i] = v
+
+
+@njit(cache=True)
 def _bucket(keys, nb):
     """Stable counting sort of the indices q by keys[q] in [0, nb) (keys < 0: left out): returns
     (ptr (nb + 1,), order), the indices with key b being order[ptr[b]:ptr[b + 1]], ascending."""
@@ -118,7 +151,8 @@ def _block_closure(n, Ap, Ai, g, ng):
             for e in range(gp[a], gp[a + 1]):
                 rows[m] = members[e]
                 m += 1
-        rows_of.append(np.sort(rows))
+        _sort_ints(rows)
+        rows_of.append(rows)
         for e in range(gp[b], gp[b + 1]):
             cnt[members[e] + 1] = m
     Cp = np.cumsum(cnt)
@@ -126,7 +160,9 @@ def _block_closure(n, Ap, Ai, g, ng):
     for b in range(ng):
         for e in range(gp[b], gp[b + 1]):
             j = members[e]
-            Ci[Cp[j]:Cp[j + 1]] = rows_of[b]
+            rb = rows_of[b]
+            for t in range(Cp[j + 1] - Cp[j]):
+                Ci[Cp[j] + t] = rb[t]
     return Cp, Ci
 
 
@@ -267,7 +303,8 @@ def _structures(n, Ap, Ai, first, snode, sparent):
         while c != -1:
             m = _add_rows(chunks[c][first[c + 1] - first[c]:], s, mark, buf, m)  # below the child's columns
             c = nxt[c]
-        r = np.sort(buf[:m])
+        r = buf[:m].copy()
+        _sort_ints(r)
         chunks.append(r)
         sizes[s] = m
     rp = np.zeros(ns + 1, np.int64)
@@ -275,7 +312,9 @@ def _structures(n, Ap, Ai, first, snode, sparent):
         rp[s + 1] = rp[s] + sizes[s]
     ri = np.empty(rp[ns], np.int64)
     for s in range(ns):
-        ri[rp[s]:rp[s + 1]] = chunks[s]
+        cs = chunks[s]
+        for t in range(sizes[s]):
+            ri[rp[s] + t] = cs[t]
     return rp, ri
 
 
@@ -338,7 +377,9 @@ def _symmetric_runs(n, Ap, Ai, g, ng, close):
     Sp = np.cumsum(cnt)
     Si = np.empty(Sp[n], np.int64)
     for j in range(n):
-        Si[Sp[j]:Sp[j + 1]] = buf[Ap[j] + tp[j]:Ap[j] + tp[j] + cnt[j + 1]]
+        o = Ap[j] + tp[j]
+        for t in range(cnt[j + 1]):
+            Si[Sp[j] + t] = buf[o + t]
     if close:
         Sp, Si = _block_closure(n, Sp, Si, g, ng)
     runs = _column_runs(n, Sp, Si)
@@ -714,7 +755,8 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             m, base = rp[s + 1] - rp[s], px[s]
             Rb = ri[rp[s] + k:rp[s + 1]]
             ts = t[:m]
-            ts[:k] = y[f:f + k]
+            for i in range(k):
+                ts[i] = y[f + i]
             ts[k:] = 0.0
             j = 0
             while j + 4 <= k:
@@ -729,7 +771,8 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
                 for i in range(m - j - 1):
                     tj[i] -= cb[i] * xj
                 j += 1
-            y[f:f + k] = ts[:k]
+            for i in range(k):
+                y[f + i] = ts[i]
             tb = ts[k:]
             for i in range(m - k):
                 y[Rb[i]] += tb[i]
@@ -756,7 +799,8 @@ def _solve(first, rp, ri, px, Lx, perm, B, X):
             for j in range(k - 1, -1, -1):  # L11^T z = that, from the last column
                 cj = Lx[base + j * m + j:base + j * m + k]
                 ts[j] = (ts[j] - dot8(cj[1:], t[j + 1:k])) / cj[0]
-            y[f:f + k] = ts[:k]
+            for i in range(k):
+                y[f + i] = ts[i]
         for i in range(n):
             X[perm[i], r] = y[i]
 
@@ -779,7 +823,8 @@ def _solve_many(first, rp, ri, px, Lx, perm, B, X):
         m, base = rp[s + 1] - rp[s], px[s]
         Rb = ri[rp[s] + k:rp[s + 1]]
         for r in range(nrhs):
-            T[r, :k] = Y[r, f:f + k]
+            for i in range(k):
+                T[r, i] = Y[r, f + i]
             T[r, k:m] = 0.0
         for j in range(k):
             cj = Lx[base + j * m + j:base + (j + 1) * m]
@@ -793,7 +838,8 @@ def _solve_many(first, rp, ri, px, Lx, perm, B, X):
                     tj[i] -= cb[i] * xj
         for r in range(nrhs):
             yr, tr = Y[r], T[r]
-            yr[f:f + k] = tr[:k]
+            for i in range(k):
+                yr[f + i] = tr[i]
             for i in range(m - k):
                 yr[Rb[i]] += tr[k + i]
     for s in range(ns - 1, -1, -1):  # backward: L^T Z = Y'
@@ -816,7 +862,8 @@ def _solve_many(first, rp, ri, px, Lx, perm, B, X):
                 tr = T[r]
                 tr[j] = (tr[j] - dot8(cb, tr[j + 1:k])) / cj[0]
         for r in range(nrhs):
-            Y[r, f:f + k] = T[r, :k]
+            for i in range(k):
+                Y[r, f + i] = T[r, i]
     for r in range(nrhs):
         for i in range(n):
             X[perm[i], r] = Y[r, i]
