@@ -77,7 +77,7 @@ def _pairwise(a, lo, n):
 @njit(cache=True)
 def _np_sum(a, n):
     """``np.sum(a[:n])`` of a contiguous float64 array, the same bits."""
-    return _pairwise(a, 0, n)
+    return _pairwise(a, np.int64(0), n)  # int64, not a literal 0: one compile of _pairwise and _block
 
 
 

@@ -98,8 +98,8 @@ def _feature_normal(t, f, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd):
 def _closest_brute(px, py, pz, verts, tris, q, best_q):
     """(d2, triangle, feature) of the closest triangle of all to p (closest point into best_q)."""
     best_d2 = np.inf
-    best_t = -1
-    best_f = -1
+    best_t = np.int64(-1)  # int64, not a literal -1 (which compiled _finish a second time, ~2 s cold)
+    best_f = np.int64(-1)
     for t in range(tris.shape[0]):
         a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
         f = _closest_on_triangle(px, py, pz, verts[a, 0], verts[a, 1], verts[a, 2],
@@ -223,8 +223,8 @@ def _query_grid(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd,
     for i in range(points.shape[0]):
         p[0], p[1], p[2] = points[i, 0], points[i, 1], points[i, 2]
         best_d2 = np.inf
-        best_t = -1
-        best_f = -1
+        best_t = np.int64(-1)
+        best_f = np.int64(-1)
         inside = True
         cid = 0
         for k in range(3):
@@ -294,8 +294,8 @@ def _query_grid_cached(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, ve
     for i in range(points.shape[0]):
         p[0], p[1], p[2] = points[i, 0], points[i, 1], points[i, 2]
         best_d2 = np.inf
-        best_t = -1
-        best_f = -1
+        best_t = np.int64(-1)
+        best_f = np.int64(-1)
         inside = True
         cid = 0
         for k in range(3):
@@ -335,8 +335,8 @@ def _query_grid_cached(points, verts, tris, face_n, edge_n, edge_bnd, vert_n, ve
             else:
                 c_stats[1] += 1
                 best_d2 = np.inf
-                best_t = -1
-                best_f = -1
+                best_t = np.int64(-1)
+                best_f = np.int64(-1)
                 n_kept = 0                   # the K + 1 smallest distances so far, ascending
                 for m in range(start[cid], start[cid + 1]):
                     t = items[m]
