@@ -7,7 +7,7 @@ data[base[b] + r * stride[b] + c]; for the node pair (a, b) of element e, eb[e, 
 
 The material tangent A = dP/dF is never formed: its 7 coefficients on F, G = cof(F), M
 (materials/_kernels.py, _coeffs_lanes) are contracted with the shape gradients node pair by node pair
-(_point_stiffness), on the upper block triangle b >= a only; the lower triangle is its transpose at the
+(_point_vectors, _pair_blocks), on the upper block triangle b >= a only; the lower triangle is its transpose at the
 scatter (the element matrix is exactly symmetric). Replaces the complex-step material tangent and the
 dense B^T A B of the pre-issue-16 kernels (tests/legacy_kernels.py): same matrix to ~1e-15 relative,
 different rounding (tests/test_kernels_unchanged.py records the difference). J^(1/3) comes from
@@ -145,8 +145,8 @@ def _point_vectors(dq, S, q, cw, c01, W, k):
 def _point_stiffness(dq, S, q, cw, c01, W, k):
     """:func:`_point_stiffness_hex8`'s contribution for any node count k: the pair loops over b =
     0..k-1 for every a (the tet4's). Two functions rather than a branch on k: numba inlines before it
-    prunes, so a branch would compile the hex8's eight pair loops into every caller (the tet4 and ANP
-    tangents' compile time, about 18 s cold on a 2.0 GHz core, was mostly those dead copies)."""
+    prunes, so a branch compiled the hex8's eight pair loops into every caller as dead code (the tet4
+    tangent's cold compile 15.5-19.5 -> 11.4-15.4 s on a 2.0 GHz core without them)."""
     _point_vectors(dq, S, q, cw, c01, W, k)
     w0 = cw[0]
     w6 = cw[6]
@@ -169,7 +169,7 @@ def _point_stiffness_hex8(dq, S, q, cw, c01, W):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _pair_blocks(dq, S, q, c01, W, a, b0, k, w0, w6):
-    """The blocks (a, b), b0 <= b < k, of one point's contribution (:func:`_point_stiffness`, whose
+    """The blocks (a, b), b0 <= b < k, of one point's contribution (:func:`_point_vectors`, whose
     node vectors it reads from W, and w0 = cw[0], w6 = cw[6] its weighted coefficients): every b
     loop over the lanes b0..k (b0 = 4 for a hex8 node a >= 4: :func:`_point_stiffness_hex8`)."""
     da0 = dq[0, a]
@@ -288,7 +288,7 @@ def _hex8_Ke(x, conn, e, dNq, dNt, dNw, w0, V0, prm, s, fbar, S, X, cw, G, W, nq
         _point_stiffness_hex8(dNq[e, q], S, q, cw, c01, W)
     if fbar:
         c1 = s * K / V0[e]  # s V0 K (G/V0)(G/V0)^T
-        for a in range(4):  # the blocks b >= a: in b >= 0 for a < 4, b >= 4 after (as in _point_stiffness)
+        for a in range(4):  # the blocks b >= a: in b >= 0 for a < 4, b >= 4 after (as in _point_stiffness_hex8)
             _dilatation_blocks(W, G, c1, a, 0, k)
         for a in range(4, 8):
             _dilatation_blocks(W, G, c1, a, 4, k)
