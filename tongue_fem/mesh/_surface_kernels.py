@@ -98,7 +98,7 @@ def _feature_normal(t, f, tris, face_n, edge_n, edge_bnd, vert_n, vert_bnd):
 def _closest_brute(px, py, pz, verts, tris, q, best_q):
     """(d2, triangle, feature) of the closest triangle of all to p (closest point into best_q)."""
     best_d2 = np.inf
-    best_t = np.int64(-1)  # int64, not a literal -1 (which compiled _finish a second time, ~2 s cold)
+    best_t = np.int64(-1)  # int64, not a literal -1 (which compiled the per-point finish, now _gap_status, twice)
     best_f = np.int64(-1)
     for t in range(tris.shape[0]):
         a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
