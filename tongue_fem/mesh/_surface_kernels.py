@@ -120,9 +120,9 @@ def _gap_status(p0, p1, p2, best_t, best_d2, q0, q1, q2, nx, ny, nz, bnd, radius
     ``cutoff`` on the allowed side is FAR (gap inf, normal 0, triangle -1).
 
     Scalars in, scalars out: a call per point with no array argument (:func:`_finish` writes the
-    arrays). With the arrays passed in, the call cost more than its work: the cached query, one
-    closest-point evaluation per point, took 0.61-0.64 us a point warm and alone, 0.39-0.41 with this split
-    (2.0 GHz machine); in a run's loop, where the data is no longer in cache, about 10 % less."""
+    arrays). With the arrays passed in, the call was about a sixth of the time: the cached query, one
+    closest-point evaluation per point, took 0.62-0.64 us a point warm and alone, 0.51-0.56 with this
+    split (2.0 GHz machine, alternating repeated runs); in a run's loop about 10 % less."""
     if best_t < 0 or best_d2 > radius * radius:
         return np.inf, 0.0, 0.0, 0.0, FAR, np.int64(-1)
     if bnd:
